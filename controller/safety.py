@@ -49,6 +49,7 @@ failing one is reported, for the lowest leg. A value exactly at a limit passes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,9 +82,11 @@ class SafetyVerdict:
     u_safe: FloatArray
 
 
-def _first(mask: NDArray[np.bool_]) -> int | None:
-    idx = np.flatnonzero(mask)
-    return int(idx[0]) if idx.size else None
+def _first_nonfinite(values: list[float]) -> int | None:
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            return i
+    return None
 
 
 def check(
@@ -116,23 +119,26 @@ def check(
     Returns
     -------
     SafetyVerdict
+
+    Notes
+    -----
+    The checks run on Python floats leg by leg (four legs: a few microseconds, where numpy's
+    per-call overhead made it tens); the results are the same as elementwise numpy.
     """
-    y, ydot, p1, p2 = (np.asarray(a, dtype=float) for a in meas)
-    u = np.asarray(u_cmd, dtype=float)
-    prev = np.asarray(u_prev, dtype=float)
-    n = u.shape[0]
-    if any(a.shape != (n,) for a in (y, ydot, p1, p2, prev)):
+    arrays = [np.asarray(a, dtype=float) for a in (u_cmd, *meas, u_prev)]
+    n = arrays[0].shape[0] if arrays[0].ndim == 1 else -1
+    if any(a.shape != (n,) for a in arrays):
         raise ValueError(f"check: every array must have shape ({n},) like u_cmd")
-    at = f" at t = {t_ns / 1e9:.3f} s"
+    u, y, ydot, p1, p2, prev = (a.tolist() for a in arrays)
 
     def fault(code: Fault, text: str) -> SafetyVerdict:
-        return SafetyVerdict(code, text + at, np.zeros(n))
+        return SafetyVerdict(code, f"{text} at t = {t_ns / 1e9:.3f} s", np.zeros(n))
 
     for name, arr in (("y", y), ("ydot", ydot), ("p1", p1), ("p2", p2)):
-        if (i := _first(~np.isfinite(arr))) is not None:
+        if (i := _first_nonfinite(arr)) is not None:
             return fault(Fault.INTERNAL, f"leg {i + 1}: non-finite measurement {name}")
     for name, arr in (("spool command", u), ("previous spool command", prev)):
-        if (i := _first(~np.isfinite(arr))) is not None:
+        if (i := _first_nonfinite(arr)) is not None:
             return fault(Fault.INTERNAL, f"leg {i + 1}: non-finite {name}")
     if overruns > limits.overrun_budget:
         return fault(
@@ -141,26 +147,35 @@ def check(
         )
     lo = limits.stroke_min + limits.stroke_margin
     hi = limits.stroke_max - limits.stroke_margin
-    if (i := _first((y < lo) | (y > hi))) is not None:
-        return fault(
-            Fault.STROKE_LIMIT,
-            f"leg {i + 1}: stroke {y[i]:.4f} m outside the soft limits [{lo:g}, {hi:g}] m",
-        )
-    if (i := _first(np.abs(ydot) > limits.velocity_max)) is not None:
-        return fault(
-            Fault.STROKE_LIMIT,
-            f"leg {i + 1}: velocity {ydot[i]:.4f} m/s beyond +/-{limits.velocity_max:g} m/s",
-        )
-    for name, arr in (("p1", p1), ("p2", p2)):
-        if (i := _first(arr > limits.pressure_max)) is not None:
+    for i, v in enumerate(y):
+        if v < lo or v > hi:
             return fault(
-                Fault.PRESSURE_LIMIT,
-                f"leg {i + 1}: {name} {arr[i] / 1e6:.3f} MPa above "
-                f"{limits.pressure_max / 1e6:g} MPa",
+                Fault.STROKE_LIMIT,
+                f"leg {i + 1}: stroke {v:.4f} m outside the soft limits [{lo:g}, {hi:g}] m",
             )
+    v_max = limits.velocity_max
+    for i, v in enumerate(ydot):
+        if abs(v) > v_max:
+            return fault(
+                Fault.STROKE_LIMIT,
+                f"leg {i + 1}: velocity {v:.4f} m/s beyond +/-{v_max:g} m/s",
+            )
+    p_max = limits.pressure_max
+    for name, arr in (("p1", p1), ("p2", p2)):
+        for i, v in enumerate(arr):
+            if v > p_max:
+                return fault(
+                    Fault.PRESSURE_LIMIT,
+                    f"leg {i + 1}: {name} {v / 1e6:.3f} MPa above {p_max / 1e6:g} MPa",
+                )
     step = limits.spool_step_max
-    u_safe = np.clip(np.clip(u, prev - step, prev + step), -limits.spool_max, limits.spool_max)
-    return SafetyVerdict(Fault.NONE, "", u_safe)
+    s_max = limits.spool_max
+    # np.clip(np.clip(u, prev - step, prev + step), -spool_max, spool_max), leg by leg
+    u_safe = [
+        min(max(min(max(ui, pi - step), pi + step), -s_max), s_max)
+        for ui, pi in zip(u, prev, strict=True)
+    ]
+    return SafetyVerdict(Fault.NONE, "", np.array(u_safe))
 
 
 __all__ = ["Measurements", "SafetyVerdict", "check"]

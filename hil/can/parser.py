@@ -45,7 +45,7 @@ class FrameResult(enum.Enum):
     TIMEOUT = "timeout"  # no OK frame within the timeout (counted by check())
 
 
-@dataclass
+@dataclass(slots=True)
 class MessageState:
     """Receive state of one tracked message (read it, do not modify it).
 
@@ -70,11 +70,19 @@ class MessageState:
     valid: bool = False
     last_t_ns: int | None = None
     last_failure: FrameResult | None = None
-    counts: dict[FrameResult, int] = field(default_factory=lambda: dict.fromkeys(FrameResult, 0))
+    _failures: dict[FrameResult, int] = field(default_factory=lambda: dict.fromkeys(FrameResult, 0))
+    _ok: int = 0  # OK frames, an int of its own: the hot path avoids hashing the enum
     _counter: int | None = None
     _fresh: bool = False
     _streak: int = 0
     _values: dict[str, float] | None = None
+
+    @property
+    def counts(self) -> dict[FrameResult, int]:
+        """Frames per `FrameResult` (a new dict; TIMEOUT: times it went stale)."""
+        out = dict(self._failures)
+        out[FrameResult.OK] = self._ok
+        return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -215,14 +223,14 @@ class Parser:
         return s._values if s.valid else None
 
     def _fail(self, st: MessageState, result: FrameResult) -> FrameResult:
-        st.counts[result] += 1
+        st._failures[result] += 1
         st.last_failure = result
         st.valid = False
         st._streak = 0
         return result
 
     def _time_out(self, st: MessageState) -> None:
-        st.counts[FrameResult.TIMEOUT] += 1
+        st._failures[FrameResult.TIMEOUT] += 1
         st.last_failure = FrameResult.TIMEOUT
         st.valid = False
         st._streak = 0
@@ -270,7 +278,7 @@ class Parser:
         st._values = out
         st.last_t_ns = t_ns
         st._fresh = True
-        st.counts[FrameResult.OK] += 1
+        st._ok += 1
         st._streak += 1
         if st._streak >= self._debounce:
             st.valid = True
