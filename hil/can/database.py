@@ -341,15 +341,22 @@ def check_files(paths: Iterable[str | Path]) -> list[str]:
     frame (same name and ID, e.g. ``ESTOP`` on both buses).
     """
     out: list[str] = []
-    by_bus: dict[str, list[tuple[str, Database]]] = defaultdict(list)
+    loaded: list[tuple[str, Database]] = []
     for p in paths:
         try:
-            db = load_dbc(p)
+            loaded.append((str(p), load_dbc(p)))
         except DbcError as err:
             out.append(str(err))
-            continue
-        out.extend(check_database(db, source=str(p)))
-        by_bus[bus_name(db) or f"<no bus: {p}>"].append((str(p), db))
+    return out + check_loaded(loaded)
+
+
+def check_loaded(loaded: Iterable[tuple[str, Database]]) -> list[str]:
+    """`check_files` on databases already loaded, as ``(source, database)`` pairs."""
+    out: list[str] = []
+    by_bus: dict[str, list[tuple[str, Database]]] = defaultdict(list)
+    for src, db in loaded:
+        out.extend(check_database(db, source=src))
+        by_bus[bus_name(db) or f"<no bus: {src}>"].append((src, db))
     global_ids: dict[int, tuple[str, int, str]] = {}
     for bus, members in by_bus.items():
         seen: dict[tuple[int, bool], tuple[str, str]] = {}
@@ -397,15 +404,21 @@ def load_bus(name: str, paths: Sequence[str | Path] | None = None) -> Database:
     DbcError
         Unknown bus, a file fails to load, or any rule of `check_files` is violated.
     """
-    files = [Path(p) for p in paths] if paths is not None else shipped_files(name)
-    if not files:
-        known = ", ".join(sorted({bus_name(load_dbc(p)) or "?" for p in dbc.files()}))
-        raise DbcError(f"unknown bus {name!r} (known: {known})")
-    dbs = [load_dbc(p) for p in files]
-    for p, db in zip(files, dbs, strict=True):
+    if paths is None:  # each shipped file is loaded once, here
+        shipped = [(p, load_dbc(p)) for p in dbc.files()]
+        pairs = [(p, db) for p, db in shipped if bus_name(db) == name]
+        if not pairs:
+            known = ", ".join(sorted({bus_name(db) or "?" for _, db in shipped}))
+            raise DbcError(f"unknown bus {name!r} (known: {known})")
+    else:
+        pairs = [(Path(p), load_dbc(p)) for p in paths]
+        if not pairs:
+            raise DbcError(f"bus {name!r}: no DBC files given")
+    for p, db in pairs:
         if bus_name(db) != name:
             raise DbcError(f"{p}: BusName is {bus_name(db)!r}, expected {name!r}")
-    violations = check_files(files)
+    dbs = [db for _, db in pairs]
+    violations = check_loaded((str(p), db) for p, db in pairs)
     if violations:
         more = f" (and {len(violations) - 1} more)" if len(violations) > 1 else ""
         raise DbcError(f"{violations[0]}{more}")
