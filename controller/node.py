@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from math import isfinite
 from typing import Any
 
 import can
@@ -139,6 +140,7 @@ class ControllerNode:
         self.pos = [f"POS_{i + 1}" for i in range(self.n)]
         self.pres = [f"PRES_{i + 1}" for i in range(self.n)]
         self.status = [f"VALVE_STATUS_{i + 1}" for i in range(self.n)]
+        self.cmd_names = [f"VALVE_CMD_{i + 1}" for i in range(self.n)]
         period_s = self.period_ns / 1e9
         sensor_timeouts = dict.fromkeys((*self.pos, *self.pres), cfg.timeouts.sensor_timeout)
         self.parser = {
@@ -271,17 +273,15 @@ class ControllerNode:
             fault = Fault.SENSOR_TIMEOUT if why in ("TIMEOUT", "NO_DATA") else Fault.SENSOR_INVALID
             detail = f"{bad[0]}: {why}"
         else:
+            finite = True
             for i in range(self.n):
                 pv, pr = sp.values(self.pos[i]), sp.values(self.pres[i])
                 assert pv is not None and pr is not None  # valid messages have values
-                self.y[i], self.ydot[i] = pv["Position"], pv["Velocity"]
-                self.p1[i], self.p2[i] = pr["P1"], pr["P2"]
-            if not (
-                np.isfinite(self.y).all()
-                and np.isfinite(self.p1).all()
-                and np.isfinite(self.p2).all()
-                and np.isfinite(self.ydot).all()
-            ):
+                y, ydot, p1, p2 = pv["Position"], pv["Velocity"], pr["P1"], pr["P2"]
+                finite = finite and isfinite(y) and isfinite(ydot)
+                finite = finite and isfinite(p1) and isfinite(p2)
+                self.y[i], self.ydot[i], self.p1[i], self.p2[i] = y, ydot, p1, p2
+            if not finite:
                 fault, detail = Fault.INTERNAL, "non-finite measurement"
             elif self.mode is Mode.RUNNING:
                 stuck = self._frozen_sensor()
@@ -452,13 +452,10 @@ class ControllerNode:
         enable = outputs_enabled(self.mode)
         mode = 1 if enable else 0
         lim = self.params.u_limit_m
-        for i in range(self.n):
-            pct = float(self.u[i]) / lim * 100.0 if enable else 0.0
-            self._send(
-                f"VALVE_CMD_{i + 1}",
-                {"SpoolSetpoint": pct, "Enable": int(enable), "Mode": mode},
-                t_ns,
-            )
+        u = self.u.tolist()
+        for i, name in enumerate(self.cmd_names):
+            pct = u[i] / lim * 100.0 if enable else 0.0
+            self._send(name, {"SpoolSetpoint": pct, "Enable": int(enable), "Mode": mode}, t_ns)
 
     def summary(self) -> dict[str, Any]:
         """Figures for the node's summary line."""
