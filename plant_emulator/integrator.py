@@ -29,7 +29,7 @@ from plant_emulator.hydraulics import (
     hydraulic_natural_frequency,
     steady_pressures,
 )
-from plant_emulator.rk4_kernel import Rk4Kernel
+from plant_emulator.rk4_kernel import ScalarRk4
 
 RK4_REAL_SAFETY: Final = 2.0
 """``dt * rate`` allowed for the real pressure modes: RK4 is stable to ``dt |lambda| = 2.785``
@@ -137,7 +137,7 @@ def _check_legs(name: str, a: object, n: int) -> FloatArray:
     arr = np.asarray(a, dtype=float)
     if arr.shape != (n,):
         raise ConfigError(f"{name}: expected shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not all(map(math.isfinite, arr.tolist())):  # cheaper than numpy for a few legs
         raise ConfigError(f"{name}: must be finite, got {arr}")
     return arr
 
@@ -238,14 +238,25 @@ class Plant:
         self.t_s = 0.0
         self.clamp_events = 0
         self.dt_max_s = stable_step(self.c)
-        self._p_bounds = pressure_bounds(self.c)
-        self._kernel = Rk4Kernel(self.c, n)
+        self._kernel = ScalarRk4(self.c, *pressure_bounds(self.c))
+        self._steps: tuple[float, tuple[float, ...]] = (0.0, ())
+
+    def _substeps(self, duration_s: float) -> tuple[float, ...]:
+        """Full substeps of `dt_max_s` and a shortened last one, s (the last duration's kept)."""
+        if duration_s != self._steps[0]:
+            dt = self.dt_max_s
+            # ceil with a relative tolerance, so 1 ms / (0.1 ms) is 10 steps, not 11
+            n = math.ceil(duration_s / dt * (1.0 - 1e-12)) if duration_s > 0 else 0
+            steps = (dt,) * (n - 1) + (duration_s - (n - 1) * dt,) if n else ()
+            self._steps = (duration_s, steps)
+        return self._steps[1]
 
     def advance(self, u_cmd: FloatArray, F_L: FloatArray, duration_s: float) -> FloatArray:
         """Integrate exactly ``duration_s`` with ``u_cmd`` and ``F_L`` held constant.
 
-        Full substeps of `dt_max_s` and a shortened last one; `x` is updated in place (its
-        array object stays the same), `t_s` and `clamp_events` advance.
+        Full substeps of `dt_max_s` and a shortened last one, each `rk4_step` with its
+        clamping (computed by `rk4_kernel.ScalarRk4`); `x` is updated in place (its array
+        object stays the same), `t_s` and `clamp_events` advance.
 
         Parameters
         ----------
@@ -270,18 +281,10 @@ class Plant:
         f = _check_legs("F_L", F_L, self.n_legs)
         if not (math.isfinite(duration_s) and duration_s >= 0):
             raise ConfigError(f"duration_s: must be finite and >= 0 s, got {duration_s!r}")
-        dt = self.dt_max_s
-        # ceil with a relative tolerance, so 1 ms / (0.1 ms) is 10 steps, not 11
-        n_steps = math.ceil(duration_s / dt * (1.0 - 1e-12)) if duration_s > 0 else 0
-        p_lo, p_hi = self._p_bounds
-        c, x, kernel = self.c, self.x, self._kernel
-        kernel.set_inputs(u, f)
-        for i in range(n_steps):
-            h = dt if i < n_steps - 1 else duration_s - (n_steps - 1) * dt
-            kernel.step(x, h)
-            self.clamp_events += _clamp(c, x, p_lo, p_hi)
+        steps = self._substeps(duration_s)
+        self.clamp_events += self._kernel.advance(self.x, u.tolist(), f.tolist(), steps)
         self.t_s += duration_s
-        return x.copy()
+        return self.x.copy()
 
     def measurements(self) -> dict[str, FloatArray]:
         """What the sensors see, as copies.

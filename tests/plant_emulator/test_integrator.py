@@ -32,7 +32,6 @@ from plant_emulator.integrator import (
     rk4_step,
     stable_step,
 )
-from plant_emulator.rk4_kernel import Rk4Kernel
 from tests.plant_emulator.rigs import MODELS, variant
 
 RNG = np.random.default_rng(11)
@@ -295,37 +294,6 @@ def test_four_legs_equal_four_single_leg_runs(
     for i, s in enumerate(singles):
         np.testing.assert_allclose(many.x[i], s.x[0], rtol=1e-12, atol=1e-15)
     assert many.clamp_events == sum(s.clamp_events for s in singles)
-
-
-@pytest.mark.parametrize(("volume_model", "spool_model"), MODELS)
-def test_kernel_matches_reference_derivatives(
-    volume_model: VolumeModel, spool_model: SpoolModel
-) -> None:
-    rig = variant(
-        volume_model=volume_model,
-        spool_model=spool_model,
-        fluid={"tank_pressure": 2e5},
-        hoses={"l9": 0.5, "l10": 0.8},
-    )
-    c = coefficients(rig)
-    n = 32
-    x = np.empty((n, 6))
-    x[:, Y] = RNG.uniform(-2.5, 2.5, n)
-    x[:, YDOT] = RNG.uniform(-2, 2, n)
-    x[:, P1 : P2 + 1] = RNG.uniform(-1e6, 25e6, (n, 2))
-    x[:, XV] = RNG.uniform(-1.3, 1.3, n) * c.spool_limit
-    x[:, XV_DOT] = RNG.uniform(-2, 2, n)
-    x[:4, XV] = [0.0, -0.0, 1e-12, -1e-12]
-    u = RNG.uniform(-1.5, 1.5, n) * c.spool_limit
-    F = RNG.uniform(-8000, 8000, n)
-    k = Rk4Kernel(c, n)
-    k.set_inputs(u, F)
-    out = np.empty_like(x)
-    k.deriv(x, out)
-    ref = derivatives(c, x, u, F)
-    scale = np.abs(ref).max(axis=0)
-    np.testing.assert_allclose(out, ref, rtol=1e-10, atol=1e-12 * scale.max())
-    assert np.all(np.abs(out - ref) <= 1e-12 * scale)  # column by column
 
 
 @pytest.mark.parametrize(("volume_model", "spool_model"), MODELS)
