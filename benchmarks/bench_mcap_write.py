@@ -3,6 +3,7 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_mcap_write.py [--frames N] [--repeat R] [--out DIR]
+        [--scenario S]
 
 The same prebuilt `can.Message` objects (8-byte payloads, 8 identifiers, one bus) go to
 
@@ -12,6 +13,13 @@ The same prebuilt `can.Message` objects (8-byte payloads, 8 identifiers, one bus
 - ``can.BLFWriter.on_message_received`` + ``stop`` (serialises and compresses in the caller).
 
 The queue bound is set above N so nothing is dropped; the best of R runs is reported.
+
+The *scenario mix* replays what both nodes of ``hil run --bus virtual`` hand to their logs in
+``S`` simulated seconds of the paper scenario (recorded once with a `MemoryRecorder`: every
+frame rx and tx, the state records, the events) into two `LogWriter` set up as ``hil run``
+does (`hil.session.open_log`: DBCs attached and decoded in the writer thread), one after the
+other; *per item* is the writer's CPU time per logged item (thread time of the whole run,
+close included, over the items written, ``/decoded/*`` records included).
 """
 
 from __future__ import annotations
@@ -22,10 +30,16 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import can
 
+from hil.config import load_rig
 from hil.logs.writer import LogWriter
+from hil.nodeconfig import NodeConfig, with_changes
+from hil.runtime.recorder import MemoryRecorder
+from hil.scenario import load_scenario
+from hil.session import open_log, run_embedded
 
 
 def _frames(n: int) -> list[can.Message]:
@@ -79,12 +93,57 @@ def _blf(frames: list[can.Message], path: Path) -> tuple[float, float, int]:
     return t1 - t0, t2 - t0, path.stat().st_size
 
 
+def _scenario_calls(duration_s: float) -> tuple[NodeConfig, dict[str, MemoryRecorder]]:
+    cfg = with_changes(NodeConfig(), loop={"mode": "lockstep"}, scenario={"duration": duration_s})
+    rig = load_rig(None)
+    recs = {"emulator": MemoryRecorder(), "controller": MemoryRecorder()}
+    run_embedded(cfg, rig, load_scenario("paper", rig.n_legs, duration_s), dict(recs))
+    return cfg, recs
+
+
+def _replay_items(rec: MemoryRecorder) -> list[tuple[Any, ...]]:
+    """A node's recorder calls in time order, as ``(t_ns, kind, args)``."""
+    items: list[tuple[Any, ...]] = [(t, 0, (b, m, t, tx)) for b, m, t, tx in rec.frames]
+    items += [(t, 1, (topic, t, d)) for topic, t, d in rec.records]
+    items += [(e[0], 2, e) for e in rec.events]
+    items.sort(key=lambda it: it[0])  # stable: each node's order within one step is kept
+    return items
+
+
+def _mcap_scenario(
+    cfg: NodeConfig, calls: dict[str, list[tuple[Any, ...]]], out: Path
+) -> tuple[float, float, float, int, int]:
+    """Both logs, one after the other: caller s, wall s, writer CPU s, items written, bytes."""
+    caller_s = wall_s = cpu_s = 0.0
+    written = size = 0
+    for name, items in calls.items():
+        log = open_log(cfg, name, out, None, {"bench": "true"})
+        assert isinstance(log, LogWriter)
+        hooks = (log.frame, log.record, log.event)
+        c0, t0, own0 = time.process_time(), time.perf_counter(), time.thread_time()
+        for _t, kind, args in items:
+            hooks[kind](*args)
+        t1, own1 = time.perf_counter(), time.thread_time()
+        log.close()
+        # process CPU (all threads) minus this thread's: the writer thread's CPU time
+        cpu_s += (time.process_time() - c0) - (own1 - own0)
+        caller_s += t1 - t0
+        wall_s += time.perf_counter() - t0
+        assert log.dropped == 0 and log.errors == 0
+        written += sum(log.written.values())
+        size += (out / f"{name}.mcap").stat().st_size
+    return caller_s, wall_s, cpu_s, written, size
+
+
 def main() -> None:
     """Run the benchmark and print one line per writer."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200_000, help="frames per run")
     ap.add_argument("--repeat", type=int, default=3, help="runs per writer (best is shown)")
     ap.add_argument("--out", default=None, help="directory for the files (default: a tmp dir)")
+    ap.add_argument(
+        "--scenario", type=float, default=4.0, help="simulated s of the scenario mix (0: skip)"
+    )
     args = ap.parse_args()
     frames = _frames(args.frames)
     out = Path(args.out or tempfile.mkdtemp(prefix="bench_mcap_"))
@@ -102,6 +161,22 @@ def main() -> None:
         print(
             f"{name:32s} {args.frames / caller_s:>12,.0f} fr/s {args.frames / total_s:>9,.0f} fr/s"
             f" {size / args.frames:>12.1f}"
+        )
+    if args.scenario > 0:
+        cfg, recs = _scenario_calls(args.scenario)
+        calls = {name: _replay_items(rec) for name, rec in recs.items()}
+        n_calls = sum(len(c) for c in calls.values())
+        runs = [_mcap_scenario(cfg, calls, out) for _ in range(args.repeat)]
+        caller_s, wall_s, cpu_s, written, size = min(runs, key=lambda r: r[2])
+        steps = args.scenario * cfg.loop.rate
+        print(
+            f"scenario mix, {args.scenario:g} s simulated: {n_calls} recorder calls -> {written} "
+            f"items in 2 logs, best of {args.repeat} (writer CPU)"
+        )
+        print(
+            f"  writer CPU {cpu_s:6.2f} s = {cpu_s / written * 1e6:5.2f} us/item, "
+            f"{cpu_s / steps * 1e6:6.0f} us/step; onto disk {written / wall_s:>9,.0f} items/s; "
+            f"caller {caller_s / n_calls * 1e6:4.2f} us/call; {size / written:5.1f} bytes/item"
         )
 
 

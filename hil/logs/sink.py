@@ -1,8 +1,10 @@
 """The writer thread's half of `hil.logs.writer.LogWriter`: queue items to MCAP records.
 
 Queue items are tuples whose first element is one of the tags below. Frames are serialised
-with `hil.logs.frames.frame_json`; JSON records get ``t_ns`` first; events become
-`foxglove.Log`. Nothing here is thread-safe: only the writer thread calls it.
+with `hil.logs.frames.frame_json` and, on a bus with a DBC, decoded by `hil.logs.fastdecode`;
+JSON records get ``t_ns`` first; events become `foxglove.Log`; all go to a
+`hil.logs.chunks.ChunkedWriter`. Nothing here is thread-safe: only the writer thread calls it
+(`Sink.written` excepted).
 """
 
 from __future__ import annotations
@@ -14,10 +16,10 @@ import time
 from collections.abc import Mapping
 from typing import Any, Final
 
-from mcap.writer import Writer
-
 from hil.logs import frames
+from hil.logs.chunks import ChunkedWriter
 from hil.logs.dbcs import FrameDecoder
+from hil.logs.fastdecode import RecordFn, compile_message
 from hil.logs.schemas import (
     EVENTS_TOPIC,
     FRAME_SCHEMA,
@@ -38,39 +40,54 @@ METADATA: Final = 4  # (METADATA, name, dict)
 ATTACHMENT: Final = 5  # (ATTACHMENT, name, media type, bytes)
 DECODER: Final = 6  # (DECODER, bus, FrameDecoder)
 
+_T_END: Final = 1 << 64
+_T_HEAD: Final = '{"t_ns":%d'
+_ENCODE: Final = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+_UNSEEN: Final[Any] = object()
+
 
 class Sink:
     """Serialises queue items into an MCAP writer; used by the writer thread only.
 
     Parameters
     ----------
-    mcap : mcap.writer.Writer
+    mcap : ChunkedWriter
         Started writer.
     events_id : int
         Our id of the ``/events`` topic (registered by the first queue item).
     decoded_ids : mapping
         Message name -> our id of its ``/decoded/<MESSAGE>`` topic (shared, grows).
+
+    Notes
+    -----
+    Frames of a bus with a decoder get their ``/decoded/<MESSAGE>`` record from
+    `hil.logs.fastdecode` (compiled per message on its first frame); a payload of another
+    length than the DBC's, or a message it cannot compile, takes the cantools path
+    (`FrameDecoder.decode`), whose errors are counted like any bad item.
     """
 
-    def __init__(self, mcap: Writer, events_id: int, decoded_ids: Mapping[str, int]) -> None:
+    def __init__(self, mcap: ChunkedWriter, events_id: int, decoded_ids: Mapping[str, int]) -> None:
         self.mcap = mcap
         self.events_id = events_id
         self.decoded_ids = decoded_ids
-        #: Items written, per topic.
-        self.written: dict[str, int] = {}
         #: Items that could not be written (bad time, not JSON, ...).
         self.errors = 0
         self.channels: dict[int, tuple[int, str]] = {}  # our id -> (mcap channel id, topic)
+        self.topics: dict[int, str] = {}  # mcap channel id -> topic
         self.frame_channels: dict[str, int] = {}
-        self.buses: dict[tuple[str, str], tuple[str, int, str, str]] = {}
+        self.buses: dict[tuple[str, str], tuple[str, int, str, FrameDecoder | None]] = {}
         self.decoders: dict[str, FrameDecoder] = {}
+        self.compiled: dict[tuple[str, int, int], tuple[int, RecordFn | None, Any] | None] = {}
         self.frame_schema = 0
         self.last_t_ns = 0
         self.dropped_reported = 0
         self.failed_topics: set[str] = set()
 
-    def _count(self, topic: str) -> None:
-        self.written[topic] = self.written.get(topic, 0) + 1
+    @property
+    def written(self) -> dict[str, int]:
+        """Items written, per topic (topics with none are left out); safe from any thread."""
+        counts = {t: self.mcap.message_count(c) for c, t in list(self.topics.items())}
+        return {t: n for t, n in counts.items() if n}
 
     def handle(self, item: tuple[Any, ...]) -> None:
         """Write one queue item; a bad item is counted and reported once per topic."""
@@ -89,12 +106,15 @@ class Sink:
                 )
                 cid = self.mcap.register_channel(item[2], MESSAGE_ENCODING, sid)
                 self.channels[item[1]] = (cid, item[2])
+                self.topics[cid] = item[2]
             elif tag == METADATA:
                 self.mcap.add_metadata(item[1], item[2])
             elif tag == ATTACHMENT:
                 self.mcap.add_attachment(time.time_ns(), self.last_t_ns, item[1], item[2], item[3])
             elif tag == DECODER:
                 self.decoders[item[1]] = item[2]
+                self.buses.clear()  # cached per bus: whether it decodes, and how
+                self.compiled.clear()
         except OSError:
             raise
         except Exception as err:  # one bad item must not stop the log
@@ -120,23 +140,46 @@ class Sink:
     def frame(
         self, bus: str, channel: str, t_ns: int, ident: int, data: bytes, flags: int, dlc: int
     ) -> None:
-        t_ns = check_time(t_ns)
+        if type(t_ns) is not int or not 0 <= t_ns < _T_END:
+            t_ns = check_time(t_ns)
         cached = self.buses.get((bus, channel))
         if cached is None:
             cached = self._new_bus(bus, channel)
-        prefix, cid, topic, safe = cached
-        record = frames.frame_json(prefix, t_ns, ident, data, flags, dlc)
-        self.mcap.add_message(cid, t_ns, record, t_ns)
+        prefix, cid, safe, decoder = cached
+        add = self.mcap.add_message
+        add(cid, t_ns, frames.frame_json(prefix, t_ns, ident, data, flags, dlc))
         self.last_t_ns = t_ns
-        self._count(topic)
-        decoder = self.decoders.get(safe)
-        if decoder is not None and not flags & (frames.ERROR | frames.REMOTE):
-            decoded = decoder.decode(safe, ident, bool(flags & frames.EXTENDED), data)
-            if decoded is not None:
-                values = {"bus": safe, **decoded.signals}
-                self.json_message(self.decoded_ids[decoded.message], t_ns, values)
+        if decoder is None or flags & (frames.ERROR | frames.REMOTE):
+            return
+        key = (safe, ident, flags & frames.EXTENDED)
+        compiled = self.compiled.get(key, _UNSEEN)
+        if compiled is _UNSEEN:
+            compiled = self._compile(key, decoder)
+        if compiled is None:
+            return  # not a message of the bus's DBCs
+        decoded_cid, record_fn, _msg = compiled
+        record = record_fn(t_ns, data) if record_fn is not None else None
+        if record is not None:
+            add(decoded_cid, t_ns, record)
+            return
+        decoded = decoder.decode(safe, ident, bool(flags & frames.EXTENDED), data)
+        if decoded is not None:
+            values = {"bus": safe, **decoded.signals}
+            self.json_message(self.decoded_ids[decoded.message], t_ns, values)
 
-    def _new_bus(self, bus: str, channel: str) -> tuple[str, int, str, str]:
+    def _compile(
+        self, key: tuple[str, int, int], decoder: FrameDecoder
+    ) -> tuple[int, RecordFn | None, Any] | None:
+        safe, ident, extended = key
+        msg = decoder.message_for(safe, ident, bool(extended))
+        compiled = None
+        if msg is not None:
+            cid = self.channels[self.decoded_ids[msg.name]][0]
+            compiled = (cid, compile_message(msg, safe), msg)
+        self.compiled[key] = compiled
+        return compiled
+
+    def _new_bus(self, bus: str, channel: str) -> tuple[str, int, str, FrameDecoder | None]:
         safe = bus_name(bus)
         topic = frame_topic(safe)
         cid = self.frame_channels.get(safe)
@@ -147,25 +190,35 @@ class Sink:
                 )
             cid = self.mcap.register_channel(topic, MESSAGE_ENCODING, self.frame_schema)
             self.frame_channels[safe] = cid
-        cached = (frames.record_prefix(safe, channel), cid, topic, safe)
+            self.topics[cid] = topic
+        cached = (frames.record_prefix(safe, channel), cid, safe, self.decoders.get(safe))
         self.buses[(bus, channel)] = cached
         return cached
 
     def json_message(self, our_id: int, t_ns: int, data: Mapping[str, Any]) -> None:
-        t_ns = check_time(t_ns)
-        cid, topic = self.channels[our_id]
-        body = {"t_ns": t_ns, **data}
-        try:
-            text = json.dumps(body, separators=(",", ":"), allow_nan=False)
-        except ValueError:  # NaN/inf are not JSON: write them as null
-            text = json.dumps(finite(body), separators=(",", ":"))
-        self.mcap.add_message(cid, t_ns, text.encode(), t_ns)
+        if type(t_ns) is not int or not 0 <= t_ns < _T_END:
+            t_ns = check_time(t_ns)
+        cid, _topic = self.channels[our_id]
+        if type(data) is dict and "t_ns" not in data:
+            # {"t_ns": t, **data} without copying the dict: its text after the brace
+            try:
+                text = _ENCODE(data)
+            except ValueError:  # NaN/inf are not JSON: write them as null
+                text = _ENCODE(finite(data))
+            head = _T_HEAD % t_ns
+            text = head + "," + text[1:] if len(text) > 2 else head + "}"
+        else:
+            body = {"t_ns": t_ns, **data}
+            try:
+                text = _ENCODE(body)
+            except ValueError:
+                text = _ENCODE(finite(body))
+        self.mcap.add_message(cid, t_ns, text.encode())
         self.last_t_ns = t_ns
-        self._count(topic)
 
     def event(self, t_ns: int, level: int, name: str, message: str, kind: str) -> None:
         t_ns = check_time(t_ns)
-        cid, topic = self.channels[self.events_id]
+        cid, _topic = self.channels[self.events_id]
         sec, nsec = divmod(t_ns, 1_000_000_000)
         body = {
             "timestamp": {"sec": sec, "nsec": nsec},
@@ -176,9 +229,8 @@ class Sink:
             "line": 0,
             "kind": kind,
         }
-        self.mcap.add_message(cid, t_ns, json.dumps(body).encode(), t_ns)
+        self.mcap.add_message(cid, t_ns, json.dumps(body).encode())
         self.last_t_ns = t_ns
-        self._count(topic)
 
     def report_drops(self, total: int, bound: int) -> None:
         """Write a ``drop`` event for the items dropped since the last report."""

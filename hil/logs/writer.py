@@ -26,11 +26,11 @@ from types import FrameType
 from typing import IO, Any, Final
 
 import can
-from mcap.writer import CompressionType, Writer
 
 from hil import __version__
 from hil.errors import DbcError, LogFileError, NodeError
 from hil.logs import frames
+from hil.logs.chunks import ChunkedWriter
 from hil.logs.dbcs import FrameDecoder, attachment_name, load_dbc
 from hil.logs.schemas import (
     CONTROLLER_STATE_SCHEMA,
@@ -123,7 +123,7 @@ class LogWriter(can.Listener):
         except OSError as err:
             raise LogFileError(f"cannot create log file {output}: {err.strerror}") from err
         self._owns_file = isinstance(output, str | Path)
-        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._mcap = ChunkedWriter(self._file, chunk_size=chunk_size)
         self._mcap.start(profile=PROFILE, library=LIBRARY)
         self._queue: deque[tuple[Any, ...]] = deque()
         self._max_queue = max_queue
