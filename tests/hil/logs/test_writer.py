@@ -201,6 +201,24 @@ def test_background_decoding_of_a_bus(tmp_path: Path) -> None:
         assert data == (FILES / "valves.dbc").read_bytes()
 
 
+def test_payload_of_another_length_takes_the_cantools_path(tmp_path: Path) -> None:
+    path = tmp_path / "len.mcap"
+    with LogWriter(path) as w:
+        w.add_dbc(VALVES_DBC, "valves", decode=True)
+        w.log_frame("valves", 1, 0x100, bytes([5, 0, 0xE8]))  # 3 of 4 bytes: does not decode
+        w.log_frame("valves", 2, 0x100, bytes([6, 0, 0xE8, 0x03, 0xAA]))  # excess is cut
+        w.log_frame("valves", 3, 0x100, bytes([7, 0, 0x18, 0xFC]))  # -1000 * 0.001 mm
+    assert w.errors == 1
+    rows = _all(path)
+    assert len([t for t, _, _ in rows if t == "/can/valves/frames"]) == 3  # frames all kept
+    assert [(ts, r) for t, ts, r in rows if t.startswith("/decoded/")] == [
+        (2, {"t_ns": 2, "bus": "valves", "Counter": 6, "Spool": 1.0}),
+        (3, {"t_ns": 3, "bus": "valves", "Counter": 7, "Spool": -1.0}),
+    ]
+    (fault,) = [r for t, _, r in rows if t == EVENTS_TOPIC]
+    assert fault["kind"] == "fault" and "does not decode as VALVE_CMD" in fault["message"]
+
+
 def test_message_on_two_buses_shares_its_topic(tmp_path: Path) -> None:
     both = tmp_path / "copy.dbc"
     both.write_text(VALVES_DBC.read_text())  # the same messages on a second bus
