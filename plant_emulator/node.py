@@ -94,6 +94,7 @@ class EmulatorNode:
         self.rec: Recorder = recorder or NullRecorder()
         self.faults = faults or FaultPlan()
         self.faults.check_legs(rig.n_legs)
+        self.tampering = bool(self.faults.faults)  # else every frame goes out as packed
         self.n = rig.n_legs
         self.period_ns = cfg.loop.period_ns
         self.period_s = self.period_ns / 1e9
@@ -101,6 +102,8 @@ class EmulatorNode:
         self.db = {"valves": load_bus("valves"), "sensors": load_bus("sensors")}
         self.packer = {name: Packer(db) for name, db in self.db.items()}
         self.cmd_names = [f"VALVE_CMD_{i + 1}" for i in range(self.n)]
+        self.status_names = [f"VALVE_STATUS_{i + 1}" for i in range(self.n)]
+        self.sensor_names = [(f"POS_{i + 1}", f"PRES_{i + 1}") for i in range(self.n)]
         self.parser = Parser(
             self.db["valves"], [*self.cmd_names, "CTRL_HEARTBEAT"], loop_period_s=self.period_s
         )
@@ -116,7 +119,11 @@ class EmulatorNode:
         self.hb_every = self._every(hb.cycle_time)
         self.estop_every = self._every(self.db["sensors"].get_message_by_name("ESTOP").cycle_time)
         legs = scenario.legs[: self.n]
-        self.loads = legs
+        # the legs' load sinusoids as arrays: `Sinusoid.value` of all legs in one evaluation
+        self.load_amplitude, self.load_omega, self.load_phase, self.load_offset = (
+            np.array([getattr(leg.load, name) for leg in legs])
+            for name in ("amplitude", "omega_rad_s", "phase_rad", "offset")
+        )
         y0 = np.array([float(leg.reference.value(0.0)) for leg in legs])
         F0 = np.array([float(leg.load.value(0.0)) for leg in legs])
         self.plant: Plant | CoupledPlant = Plant(rig, n_legs=self.n, y0=y0, F_L0=F0)
@@ -183,23 +190,31 @@ class EmulatorNode:
             )
             return
         if msg.arbitration_id == self.hb_id:
-            hb = self.parser.values("CTRL_HEARTBEAT")
-            if hb is not None and int(hb["State"]) == SAFE and self.safe_since_step is None:
-                self.safe_since_step = self.step_k
-        if msg.arbitration_id == self.hb_id and self.load_t0_ns is None:
-            hb = self.parser.values("CTRL_HEARTBEAT")
-            if hb is not None and int(hb["State"]) == RUNNING:
-                # the controller's scenario time zero: the cycle that sent this heartbeat
-                self.load_t0_ns = t_ns - self.period_ns if self.lockstep else t_ns
-                self.rec.event(t_ns, "INFO", "scenario", "controller RUNNING: load starts")
+            self._heartbeat(t_ns)
+            return
         leg = self.id_to_leg.get(msg.arbitration_id)
-        v = self.parser.values(self.cmd_names[leg]) if leg is not None else None
-        if leg is not None and v is not None:  # valid (debounced) commands only
+        if leg is None:
+            return
+        v = self.parser.values(self.cmd_names[leg])
+        if v is not None:  # valid (debounced) commands only
             self.pending[leg] = ValveCommand(
                 setpoint=float(v["SpoolSetpoint"]) / 100.0 * self.spool_limit,
                 enable=bool(v["Enable"]),
                 mode=ValveMode(int(v["Mode"])),
             )
+
+    def _heartbeat(self, t_ns: int) -> None:
+        """The controller's state: SAFE ends the run, the first RUNNING starts the load."""
+        hb = self.parser.values("CTRL_HEARTBEAT")
+        if hb is None:
+            return
+        state = int(hb["State"])
+        if state == SAFE and self.safe_since_step is None:
+            self.safe_since_step = self.step_k
+        if state == RUNNING and self.load_t0_ns is None:
+            # the controller's scenario time zero: the cycle that sent this heartbeat
+            self.load_t0_ns = t_ns - self.period_ns if self.lockstep else t_ns
+            self.rec.event(t_ns, "INFO", "scenario", "controller RUNNING: load starts")
 
     def cycle(self, step: int, t_ns: int) -> None:
         """Drivers, plant over the last period, then the sensor and status frames."""
@@ -225,32 +240,40 @@ class EmulatorNode:
         return self.step_k >= self.n_steps + self.allowance_steps
 
     # -- update -----------------------------------------------------------------------------
-    def _update(self, t_ns: int) -> None:
-        for i in range(self.n):
-            before = self.drivers[i].state
-            self.drivers[i], self.targets[i] = driver_step(
-                self.drivers[i], self.pending[i], t_ns, self.watchdog_ns
+    def _drive(self, t_ns: int) -> list[float]:
+        """Step the valve drivers to ``t_ns`` with the pending commands; their spool targets."""
+        drivers, pending, watchdog_ns = self.drivers, self.pending, self.watchdog_ns
+        targets = [0.0] * self.n
+        for i, before in enumerate(drivers):
+            after, targets[i] = driver_step(before, pending[i], t_ns, watchdog_ns)
+            drivers[i] = after
+            pending[i] = None
+            if after.state is not before.state:
+                self._transition(i, before.state, after, t_ns)
+        return targets
+
+    def _transition(self, i: int, before: ValveState, after: DriverState, t_ns: int) -> None:
+        """Log valve ``i``'s state change; a change to FAULT is a watchdog trip."""
+        level = "ERROR" if after.state is ValveState.FAULT else "INFO"
+        if after.state is ValveState.FAULT:
+            self.counters.watchdog_trips += 1
+            last = after.last_cmd_ns
+            self.trips.append(
+                {
+                    "valve": i + 1,
+                    "t_s": t_ns / 1e9,
+                    "last_cmd_t_s": None if last is None else last / 1e9,
+                }
             )
-            self.pending[i] = None
-            after = self.drivers[i]
-            if after.state is not before:
-                level = "ERROR" if after.state is ValveState.FAULT else "INFO"
-                if after.state is ValveState.FAULT:
-                    self.counters.watchdog_trips += 1
-                    last = after.last_cmd_ns
-                    self.trips.append(
-                        {
-                            "valve": i + 1,
-                            "t_s": t_ns / 1e9,
-                            "last_cmd_t_s": None if last is None else last / 1e9,
-                        }
-                    )
-                self.rec.event(
-                    t_ns,
-                    level,
-                    f"valve{i + 1}",
-                    f"valve {i + 1}: {before.name} -> {after.state.name} ({after.fault.name})",
-                )
+        self.rec.event(
+            t_ns,
+            level,
+            f"valve{i + 1}",
+            f"valve {i + 1}: {before.name} -> {after.state.name} ({after.fault.name})",
+        )
+
+    def _update(self, t_ns: int) -> None:
+        self.targets[:] = self._drive(t_ns)
         targets = self.faults.valve_targets(t_ns, self.targets, self.spool_limit)
         factor = self.faults.supply_factor(t_ns - self.period_ns)  # over [t_(k-1), t_k]
         if factor != self.supply_factor:
@@ -264,7 +287,7 @@ class EmulatorNode:
             F_L = self.F_rest
         else:
             t_mid = (t_ns - self.period_ns / 2 - self.load_t0_ns) / 1e9
-            F_L = np.array([float(leg.load.value(t_mid)) for leg in self.loads])
+            F_L = self.load_forces(t_mid)
         extra: dict[str, Any] = {}
         if isinstance(self.plant, CoupledPlant):  # the load is the platform's reaction
             self.plant.advance(applied, self.period_s)
@@ -274,23 +297,28 @@ class EmulatorNode:
         else:
             self.plant.advance(applied, F_L, self.period_s)
         self.counters.clamp_events = self.plant.clamp_events
-        x = self.plant.x
+        y, ydot, p1, p2, xv, _ = self.plant.x.T.tolist()
         self.rec.record(
             TRUTH_TOPIC,
             t_ns,
             {
                 "t": t_ns / 1e9,
-                "y": x[:, 0].tolist(),
-                "ydot": x[:, 1].tolist(),
-                "p1": x[:, 2].tolist(),
-                "p2": x[:, 3].tolist(),
-                "xv": x[:, 4].tolist(),
+                "y": y,
+                "ydot": ydot,
+                "p1": p1,
+                "p2": p2,
+                "xv": xv,
                 "F_L": F_L.tolist(),
                 "spool_target": self.targets.tolist(),
                 "valve_state": [d.state.name for d in self.drivers],
                 **extra,
             },
         )
+
+    def load_forces(self, t_s: float) -> np.ndarray:
+        """The legs' load forces at scenario time ``t_s``, N: each ``leg.load.value(t_s)``."""
+        s: np.ndarray = self.load_amplitude * np.sin(self.load_omega * t_s + self.load_phase)
+        return s + self.load_offset
 
     def _set_supply(self, factor: float) -> None:
         """Rebuild the plant with ``factor`` times the rig's supply pressure (fault ``supply``).
@@ -314,6 +342,9 @@ class EmulatorNode:
     # -- write ------------------------------------------------------------------------------
     def _send(self, bus: str, name: str, values: Mapping[str, Any], t_ns: int) -> None:
         msg = self.packer[bus].pack(name, values, t_ns)
+        if not self.tampering:
+            self._put(bus, msg, t_ns)
+            return
         for out in self.faults.tamper(bus, name, msg, t_ns):  # none if dropped or held
             self._put(bus, out, t_ns)
 
@@ -326,30 +357,20 @@ class EmulatorNode:
         for bus, msg in self.faults.extra_frames(t_ns, self.period_ns):  # bus flood
             self._put(bus, msg, t_ns)
         x = self.plant.x
-        lim = self.spool_limit
-        for i, d in enumerate(self.drivers):
-            spool_pct = float(np.clip(x[i, 4] / lim * 100.0, -100.0, 100.0))
-            self._send(
-                "valves",
-                f"VALVE_STATUS_{i + 1}",
-                {"SpoolActual": spool_pct, "State": int(d.state), "FaultCode": int(d.fault)},
-                t_ns,
-            )
+        to_pct = 100.0 / self.spool_limit
+        send = self._send
+        for name, d, xv in zip(self.status_names, self.drivers, x[:, 4].tolist(), strict=True):
+            spool_pct = min(max(xv * to_pct, -100.0), 100.0)
+            values = {"SpoolActual": spool_pct, "State": int(d.state), "FaultCode": int(d.fault)}
+            send("valves", name, values, t_ns)
         if step % self.estop_every == 0:
             pressed = self.faults.estop(t_ns)
             for bus in ("sensors", "valves"):
-                self._send(bus, "ESTOP", {"StopRequest": int(pressed)}, t_ns)
+                send(bus, "ESTOP", {"StopRequest": int(pressed)}, t_ns)
         meas = np.clip(self.faults.measurements(t_ns, x[:, :4]), self.meas_lo, self.meas_hi)
-        for i in range(self.n):
-            self._send(
-                "sensors",
-                f"POS_{i + 1}",
-                {"Position": meas[i, 0], "Velocity": meas[i, 1], "Status": 0},
-                t_ns,
-            )
-            self._send(
-                "sensors", f"PRES_{i + 1}", {"P1": meas[i, 2], "P2": meas[i, 3], "Status": 0}, t_ns
-            )
+        for (pos, pres), (y, ydot, p1, p2) in zip(self.sensor_names, meas.tolist(), strict=True):
+            send("sensors", pos, {"Position": y, "Velocity": ydot, "Status": 0}, t_ns)
+            send("sensors", pres, {"P1": p1, "P2": p2, "Status": 0}, t_ns)
 
     def summary(self) -> dict[str, Any]:
         """Counters and the final state, for the node's summary line."""

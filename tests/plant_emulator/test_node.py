@@ -1,0 +1,69 @@
+"""Tests of plant_emulator.node: what the emulator's cycle computes and sends."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import can
+import numpy as np
+
+from controller.reference import Sinusoid
+from hil.can.database import load_bus
+from hil.can.membus import MemoryNetwork
+from hil.config import load_rig
+from hil.nodeconfig import NodeConfig, with_changes
+from hil.scenario import LegScenario, Scenario, load_scenario
+from hil.session import memory_buses
+from plant_emulator.hydraulics import P1, P2, XV, YDOT, Y
+from plant_emulator.node import EmulatorNode
+
+RIG = load_rig()
+CFG = with_changes(NodeConfig(), loop={"mode": "lockstep"})
+
+
+def _node(scenario: Scenario) -> tuple[EmulatorNode, dict[str, can.BusABC]]:
+    net = MemoryNetwork()
+    node = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    return node, memory_buses(net, "controller")
+
+
+def test_load_forces_are_each_legs_sinusoid() -> None:
+    loads = [
+        Sinusoid(6000.0, math.pi / 4),
+        Sinusoid(-2500.0, 3.1, phase_rad=0.7),
+        Sinusoid(800.0, 12.0, phase_rad=-2.0, offset=-150.0),
+        Sinusoid(0.0, 0.0, offset=321.5),
+    ]
+    legs = tuple(LegScenario(Sinusoid(0.0, 0.0), f, f) for f in loads)
+    node, _ = _node(Scenario("loads", 10.0, legs))
+    for t_s in np.linspace(-1.0, 40.0, 997).tolist():
+        want = [float(f.value(t_s)) for f in loads]
+        np.testing.assert_allclose(node.load_forces(t_s), want, rtol=1e-15, atol=1e-12)
+
+
+def test_frames_carry_the_state_saturated_at_the_signal_ranges() -> None:
+    node, peer = _node(load_scenario("paper", RIG.n_legs, 1.0))
+    lim = RIG.valve.spool_limit
+    x = node.plant.x
+    x[:, Y] = [0.5, -9.0, 9.0, -1.25]  # m; the sensor's range is +/-8 m
+    x[:, YDOT] = [0.1, -4.0, 4.0, 0.0]  # m/s; +/-3.2 m/s
+    x[:, P1] = [1e6, 2e6, 3e6, 4e6]
+    x[:, P2] = [5e6, 6e6, 7e6, 8e6]
+    x[:, XV] = [0.5 * lim, -lim, lim, -0.25 * lim]
+    node.cycle(0, 0)
+    got: dict[str, Any] = {}
+    for role in ("valves", "sensors"):
+        db = load_bus(role)
+        bus = peer[role]
+        while (msg := bus.recv(0.0)) is not None:
+            m = db.get_message_by_frame_id(msg.arbitration_id)
+            got[m.name] = m.decode(bytes(msg.data), decode_choices=False)
+    for i in range(RIG.n_legs):
+        pos, pres, status = got[f"POS_{i + 1}"], got[f"PRES_{i + 1}"], got[f"VALVE_STATUS_{i + 1}"]
+        assert pos["Position"] == np.clip(x[i, Y], -8.0, 8.0)
+        assert abs(pos["Velocity"] - np.clip(x[i, YDOT], -3.2, 3.2)) <= 0.5e-4
+        assert abs(pres["P1"] - x[i, P1]) <= 1e3 and abs(pres["P2"] - x[i, P2]) <= 1e3
+        assert abs(status["SpoolActual"] - 100.0 * x[i, XV] / lim) <= 0.005
+        assert status["State"] == 0 and status["FaultCode"] == 0  # INIT before the first step
+    assert got["ESTOP"]["StopRequest"] == 0
