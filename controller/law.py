@@ -32,6 +32,13 @@ off with ``ControllerParams.anti_windup = False``.
 `step` reads no clock, logs nothing and does not mutate its inputs: it returns a new
 `ControllerState`. Shapes are checked once by `initial_state` and `controller_params`, not in
 the loop.
+
+Two implementations, equal bit for bit: `reference_step`, the steps above as array functions
+over the legs (the readable statement), and `step`, the same operations per leg in Python
+floats (`controller.law_kernel`, compiled with the `ControllerParams`), which the controller
+node runs every cycle: at four legs numpy's per-call overhead, not arithmetic, is the cost.
+Sums of products are taken left to right (`ordered_dot`), never by BLAS, so the result is also
+the same on every machine.
 """
 
 from __future__ import annotations
@@ -53,12 +60,13 @@ from controller.design import (
     triple_integrator,
 )
 from controller.discrete import DiscreteServoDesign, discrete_servo_lqr, naive_discrete
+from controller.law_kernel import LawKernel, compile_law
 from controller.linearization import (
     LinearizationModel,
     coordinates,
-    gains_at,
     invert_gain,
-    remainder_at,
+    lie_derivatives,
+    remainder,
     retained_feedback,
     solve_input,
 )
@@ -155,6 +163,9 @@ class ControllerParams:
         Evaluate the linearisation at the state predicted for the middle of the interval the
         command acts on (`predict`), cancelling only the nonlinear remainder there (the
         ``"discrete"`` design); False: eq. (12) at the measured state (``"naive"``).
+    kernel : LawKernel
+        The law compiled for these parameters (`law_kernel.compile_law`), built on
+        construction (also by `dataclasses.replace`); not an argument.
     """
 
     model: LinearizationModel
@@ -163,6 +174,10 @@ class ControllerParams:
     anti_windup: bool = True
     load_compensation: bool = True
     predict: bool = True
+    kernel: LawKernel = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kernel", compile_law(self))
 
 
 @dataclass(frozen=True)
@@ -256,6 +271,20 @@ def initial_state(n_legs: int, params: ControllerParams | None = None) -> Contro
     )
 
 
+def ordered_dot(X: FloatArray, w: FloatArray) -> FloatArray:
+    """``X @ w`` for ``X`` (N, k) and ``w`` (k,), summed left to right; zeros for ``k = 0``.
+
+    Separate multiplies and adds in a fixed order, unlike ``@`` (BLAS, whose kernels fuse
+    multiply-adds and order the sum by machine): the order `controller.law_kernel` repeats.
+    """
+    if w.shape[0] == 0:
+        return np.zeros(X.shape[0])
+    out: FloatArray = X[:, 0] * w[0]
+    for j in range(1, w.shape[0]):
+        out = out + X[:, j] * w[j]
+    return out
+
+
 def servo_update(
     params: ControllerParams,
     z_c: FloatArray,
@@ -269,10 +298,10 @@ def servo_update(
     saturated direction (conditional integration, module docstring).
     """
     g = params.gains
-    z_free = z_c @ g.A_d.T
+    z_free = np.column_stack([ordered_dot(z_c, row) for row in g.A_d])
     inject = e[:, None] * g.B_d
     if params.anti_windup and saturated.any():
-        deeper = saturated & (np.sign(-(inject @ g.K_c)) == np.sign(u_unsat))
+        deeper = saturated & (np.sign(-ordered_dot(inject, g.K_c)) == np.sign(u_unsat))
         inject = np.where(deeper[:, None], 0.0, inject)
     out: FloatArray = z_free + inject
     return out
@@ -290,7 +319,60 @@ def step(
     dF_L_hat: FloatArray,
     t_s: float,
 ) -> tuple[ControllerState, FloatArray, Internals]:
-    """One tick of the law for N legs (see the module docstring).
+    """One tick of the law for N legs, per leg in Python floats (`controller.law_kernel`).
+
+    Bit for bit `reference_step` (see there and the module docstring), ~5 times faster at
+    four legs. Same parameters and returns.
+    """
+    rows, out = params.kernel(
+        state.z_c.tolist(),
+        state.w_buf.tolist(),
+        state.u_hist.tolist(),
+        state.spool.tolist(),
+        y.tolist(),
+        ydot.tolist(),
+        p1.tolist(),
+        p2.tolist(),
+        y_ref.tolist(),
+        F_L_hat.tolist(),
+        dF_L_hat.tolist(),
+    )
+    # one array each for the state and the internals; the fields are views of their columns
+    S = np.array(rows)
+    a = state.z_c.shape[1]
+    b = a + state.w_buf.shape[1]
+    c = b + state.u_hist.shape[1]
+    new = ControllerState(
+        z_c=S[:, :a], w_buf=S[:, a:b], u_hist=S[:, b:c], spool=S[:, c:], k=state.k + 1
+    )
+    cols = np.array(out).T  # rows: law_kernel.OUT_COLUMNS
+    u, u_unsat = cols[0], cols[1]
+    internals = Internals(
+        t_s=t_s,
+        e=cols[3],
+        z=cols[5:8].T,
+        z_c=state.z_c,
+        v=cols[4],
+        u_unsat=u_unsat,
+        branch=cols[2],
+        saturated=u != u_unsat,
+    )
+    return new, u, internals
+
+
+def reference_step(
+    params: ControllerParams,
+    state: ControllerState,
+    y: FloatArray,
+    ydot: FloatArray,
+    p1: FloatArray,
+    p2: FloatArray,
+    y_ref: FloatArray,
+    F_L_hat: FloatArray,
+    dF_L_hat: FloatArray,
+    t_s: float,
+) -> tuple[ControllerState, FloatArray, Internals]:
+    """One tick of the law for N legs as array operations (see the module docstring).
 
     Parameters
     ----------
@@ -322,19 +404,20 @@ def step(
     zeta = z.copy()
     zeta[:, 2] -= F_hat / m.M_a
     e = y_ref - y
-    v = -(zeta @ g.K_b + state.z_c @ g.K_c + state.w_buf @ g.K_d)
+    v = -(
+        ordered_dot(zeta, g.K_b) + ordered_dot(state.z_c, g.K_c) + ordered_dot(state.w_buf, g.K_d)
+    )
     lim = params.u_limit_m
     first = state.u_hist.shape[1] - g.delay_samples  # u_hist[:, first:] are in flight
     if params.predict:
-        P = np.column_stack((p1, p2))
         if g.spool is not None:
             # actuator states of the design: the estimated spool seen through the gain
-            g_m = gains_at(m, P)
+            _, g_pos, g_neg = lie_derivatives(m, ydot, p1, p2)
             s = state.spool
-            g_s = np.where(s[:, 0] >= 0.0, g_m[:, 0], g_m[:, 1])
-            r_m = remainder_at(m, P, dF_hat)
+            g_s = np.where(s[:, 0] >= 0.0, g_pos, g_neg)
+            r_m = remainder(m, ydot, p1, p2, F_hat, dF_hat)
             v = v - ((g_s * s[:, 0] + r_m) * g.K_a[0] + g_s * s[:, 1] * g.K_a[1])
-        w_cmd = v + zeta @ g.F
+        w_cmd = v + ordered_dot(zeta, g.F)
         # the state at mid-interval depends on the new command itself (its own first half
         # interval): the linear extrapolation of the last two commands is an O(Ts^2) guess
         u_guess = 2.0 * state.u_hist[:, -1] - state.u_hist[:, -2]
@@ -348,16 +431,16 @@ def step(
             g.spool,
             state.spool,
         )
-        Pp = Xp[:, 1:3]
-        r = remainder_at(m, Pp, dF_hat)
-        g_both = gains_at(m, Pp)
-        u_unsat, branch, gain = invert_gain(w_cmd - r, g_both[:, 0], g_both[:, 1])
+        yd_p, p1_p, p2_p = Xp[:, 0], Xp[:, 1], Xp[:, 2]
+        r = remainder(m, yd_p, p1_p, p2_p, F_hat, dF_hat)
+        _, g_pos, g_neg = lie_derivatives(m, yd_p, p1_p, p2_p)
+        u_unsat, branch, gain = invert_gain(w_cmd - r, g_pos, g_neg)
         u = np.clip(u_unsat, -lim, lim)
         w = r + gain * u  # the held input the saturated command applies (same sign branch)
     else:
         u_unsat, branch, offset, gain = solve_input(m, v, ydot, p1, p2, F_hat, dF_hat)
         u = np.clip(u_unsat, -lim, lim)
-        w = offset + gain * u + zeta @ g.F
+        w = offset + gain * u + ordered_dot(zeta, g.F)
     saturated = u != u_unsat
     if g.K_d.shape[0]:
         w_buf = np.concatenate([state.w_buf[:, 1:], w[:, None]], axis=1)

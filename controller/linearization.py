@@ -38,7 +38,6 @@ and the self-consistent branch is the sign of ``r = v - L_f^3 h - q_L``:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Final
 
 import numpy as np
@@ -122,41 +121,6 @@ class LinearizationModel:
             dp_reg=float(dp_reg_pa),
         )
 
-    @cached_property
-    def _mats(self) -> dict[str, FloatArray]:
-        """Constant matrices of the fast matrix form (`rates`, `gains_at`, `remainder_at`)."""
-        M, l1, l3 = self.M_a, self.lambda1, self.lambda3
-        Ci, Ce = self.Ci, self.Ce
-        # X = [ydot, p1, p2]; dX = X @ JT + c0 + flows - [F/M, 0, 0]
-        J = np.array(
-            [
-                [-self.k_f / M, self.A6 / M, -self.A7 / M],
-                [-self.A6 / l1, -(Ci + Ce) / l1, Ci / l1],
-                [self.A7 / l3, Ci / l3, -(Ci + Ce) / l3],
-            ]
-        )
-        c0 = np.array([0.0, Ce * self.p_0 / l1, Ce * self.p_0 / l3])
-        # drops [p_s - p1, p2 - p_0, p1 - p_0, p_s - p2] = P @ D + d0
-        D = np.array([[-1.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, -1.0]])
-        d0 = np.array([self.p_s, -self.p_0, -self.p_0, self.p_s])
-        a1 = self.A6 * self.k5 / (M * l1)
-        a2 = self.A7 * self.k6 / (M * l3)
-        G = np.array([[a1, 0.0], [a2, 0.0], [0.0, a1], [0.0, a2]])  # roots -> (g+, g-)
-        # remainder = P @ rv + r0 - dF/M (leakage terms of xi_5, xi_6)
-        k1, k3 = self.A6 / (M * l1), self.A7 / (M * l3)
-        rv = -np.array([k1 * (Ci + Ce) + k3 * Ci, -k1 * Ci - k3 * (Ci + Ce)])
-        r0 = -(-k1 * Ce * self.p_0 + k3 * Ce * self.p_0)
-        return {
-            "JT": J.T.copy(),
-            "c0": c0,
-            "D": D,
-            "d0": d0,
-            "G": G,
-            "kq": np.array([self.k5 / l1, -self.k6 / l3]),
-            "rv": rv,
-            "r0": np.array(r0),
-        }
-
     @property
     def stiffness(self) -> float:
         """``omega_h^2 = (A6^2/lambda_1 + A7^2/lambda_3) / M_a``, 1/s^2: the ``ydot`` term of
@@ -175,13 +139,14 @@ def orifice_root(dp: FloatArray, dp_reg: float) -> FloatArray:
     ``dp_reg = 0``: ``sqrt(max(dp, 0))`` (the paper; a reversed drop gives no flow, so the gains
     stay >= 0 and finite). ``dp_reg > 0``: ``max(dp, 0) / (dp^2 + dp_reg^2)^(1/4)``, the
     emulator's laminar regularisation (``plant_emulator.hydraulics.regularised_sqrt``) on the
-    non-negative drops.
+    non-negative drops, with the quartic root taken as two square roots (correctly rounded, so
+    the result does not depend on the platform's ``pow``).
     """
     d = np.maximum(dp, 0.0)
     if dp_reg == 0.0:
         out: FloatArray = np.sqrt(d)
         return out
-    out = d * (d * d + dp_reg * dp_reg) ** -0.25
+    out = d / np.sqrt(np.sqrt(d * d + dp_reg * dp_reg))
     return out
 
 
@@ -371,32 +336,11 @@ def remainder(
 
 
 def rates(m: LinearizationModel, X: FloatArray, u: FloatArray, F_L: FloatArray) -> FloatArray:
-    """`model_derivatives` in matrix form on ``X = [ydot, p1, p2]``, shape (N, 3).
+    """`model_derivatives` on ``X = [ydot, p1, p2]`` (shape (N, 3)): ``[ydot', p1', p2']``.
 
-    The same equations with a handful of array operations (the law's predictor calls it a
-    few times per tick): the model is linear but for the orifice flows.
+    The form the law's predictor integrates (`controller.prediction.heun`); ``u`` is the valve
+    opening (m), ``F_L`` the load (N).
     """
-    mm = m._mats
-    dX: FloatArray = X @ mm["JT"] + mm["c0"]
-    dX[:, 0] -= F_L / m.M_a
-    P = X[:, 1:3]
-    D = mm["D"]
-    drops = np.where((u >= 0.0)[:, None], P @ D[:, :2], P @ D[:, 2:]) + np.where(
-        (u >= 0.0)[:, None], mm["d0"][:2], mm["d0"][2:]
-    )
-    dX[:, 1:3] += orifice_root(drops, m.dp_reg) * (u[:, None] * mm["kq"])
-    return dX
-
-
-def gains_at(m: LinearizationModel, P: FloatArray) -> FloatArray:
-    """``L_g L_f^2 h`` for ``u >= 0`` and ``u < 0`` (columns) at pressures ``P = [p1, p2]``."""
-    mm = m._mats
-    out: FloatArray = orifice_root(P @ mm["D"] + mm["d0"], m.dp_reg) @ mm["G"]
-    return out
-
-
-def remainder_at(m: LinearizationModel, P: FloatArray, dF_L: FloatArray) -> FloatArray:
-    """`remainder` at pressures ``P = [p1, p2]`` (shape (N, 2)), m/s^3."""
-    mm = m._mats
-    out: FloatArray = P @ mm["rv"] + mm["r0"] - dF_L / m.M_a
+    _, dydot, dp1, dp2 = model_derivatives(m, X[:, 0], X[:, 1], X[:, 2], u, F_L)
+    out: FloatArray = np.column_stack((dydot, dp1, dp2))
     return out

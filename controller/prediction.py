@@ -32,10 +32,13 @@ FloatArray = NDArray[np.float64]
 class SpoolEstimator:
     """The spool ``xv'' = omega^2 (clip(u) - xv) - 2 zeta omega xv'`` sampled exactly.
 
-    States ``s = [xv, xv']`` per leg, shape (N, 2); ``Phi``, ``Gam`` advance them by ``Ts``
-    under a held command, ``Phi_lead``, ``Gam_lead`` by ``lead_s = Ts/2 + lag_s``; ``mean``,
-    ``mean_lead`` (shape (3,), on ``[xv, xv', u]``) give the exact mean position over those
-    spans. The position is clipped at ``limit`` (m) as the plant's spool stops there.
+    States ``s = [xv, xv']`` per leg, shape (N, 2); ``Phi`` (stored transposed: ``s @ Phi``),
+    ``Gam`` advance them by ``Ts`` under a held command, ``Phi_lead``, ``Gam_lead`` by
+    ``lead_s = Ts/2 + lag_s``; ``mean``, ``mean_lead`` (shape (3,), on ``[xv, xv', u]``) give
+    the exact mean position over those spans. The position is clipped at ``limit`` (m) as the
+    plant's spool stops there. The maps are applied as products summed left to right, not as
+    matrix products (BLAS's fused multiply-adds depend on the machine): the order
+    `controller.law_kernel` repeats.
 
     ``lag_s = 2 zeta / omega`` is the centroid of the spool's impulse response: the spool
     spreads a command over a few milliseconds centred that much later, so the gain that
@@ -76,17 +79,17 @@ class SpoolEstimator:
         """Exact mean of ``xv`` over ``Ts`` (or ``lead_s``) from ``s`` with ``u`` held, m."""
         k = self.mean_lead if lead else self.mean
         lim = self.limit
-        out: FloatArray = s @ k[:2] + np.clip(u, -lim, lim) * k[2]
+        out = s[:, 0] * k[0] + s[:, 1] * k[1] + np.clip(u, -lim, lim) * k[2]
         return np.clip(out, -lim, lim)
 
     def advance(self, s: FloatArray, u: FloatArray, lead: bool = False) -> FloatArray:
         """Spool states after ``Ts`` (or ``lead_s``) with the command ``u`` (m) held."""
         lim = self.limit
-        uc = np.clip(u, -lim, lim)[:, None]
-        out: FloatArray = (
-            s @ self.Phi_lead + uc * self.Gam_lead if lead else s @ self.Phi + uc * self.Gam
-        )
-        np.clip(out[:, 0], -lim, lim, out=out[:, 0])
+        uc = np.clip(u, -lim, lim)
+        P, G = (self.Phi_lead, self.Gam_lead) if lead else (self.Phi, self.Gam)
+        xv = s[:, 0] * P[0, 0] + s[:, 1] * P[1, 0] + uc * G[0]
+        xv_dot = s[:, 0] * P[0, 1] + s[:, 1] * P[1, 1] + uc * G[1]
+        out: FloatArray = np.column_stack((np.clip(xv, -lim, lim), xv_dot))
         return out
 
 

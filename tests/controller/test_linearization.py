@@ -11,14 +11,13 @@ from controller.linearization import (
     G_MIN,
     LinearizationModel,
     coordinates,
-    gains_at,
     jerk,
     lie_derivatives,
     load_jerk,
     model_derivatives,
+    orifice_root,
     rates,
     remainder,
-    remainder_at,
     retained_feedback,
     solve_input,
 )
@@ -94,21 +93,25 @@ def test_pressures_outside_the_rails_give_no_nan() -> None:
     assert np.all(np.isfinite(Lf3h)) and np.all(g_pos >= 0) and np.all(g_neg >= 0)
 
 
-@pytest.mark.parametrize("m", [M, M_P0, dataclasses.replace(M_P0, dp_reg=1e4)])
-def test_matrix_forms_match_readable_forms(m: LinearizationModel) -> None:
-    s = _states(m, seed=3)
+def test_rates_are_the_model_derivatives() -> None:
+    s = _states(M_P0, seed=3)
     u = np.random.default_rng(4).uniform(-4e-3, 4e-3, s["v"].size)
     X = np.column_stack([s["ydot"], s["p1"], s["p2"]])
-    ref = np.column_stack(model_derivatives(m, s["ydot"], s["p1"], s["p2"], u, s["F"])[1:])
-    np.testing.assert_allclose(rates(m, X, u, s["F"]), ref, rtol=1e-12, atol=1e-6)
-    _, g_pos, g_neg = lie_derivatives(m, s["ydot"], s["p1"], s["p2"])
-    np.testing.assert_allclose(gains_at(m, X[:, 1:]), np.column_stack([g_pos, g_neg]), rtol=1e-12)
-    np.testing.assert_allclose(
-        remainder_at(m, X[:, 1:], s["dF"]),
-        remainder(m, s["ydot"], s["p1"], s["p2"], s["F"], s["dF"]),
-        rtol=1e-12,
-        atol=1e-12,
-    )
+    ref = np.column_stack(model_derivatives(M_P0, s["ydot"], s["p1"], s["p2"], u, s["F"])[1:])
+    np.testing.assert_array_equal(rates(M_P0, X, u, s["F"]), ref)
+    # opening the valve to extend fills chamber 1 and drains chamber 2
+    closed, open_ = rates(M_P0, X[[0, 0]], np.array([0.0, 1e-3]), s["F"][[0, 0]])
+    assert open_[1] > closed[1] and open_[2] < closed[2] and open_[0] == closed[0]
+
+
+def test_orifice_root_is_the_plants_law_on_forward_drops() -> None:
+    from plant_emulator.hydraulics import regularised_sqrt
+
+    dp = np.array([-2e5, -1.0, 0.0, 1.0, 3e3, 2e5, 2e7])
+    np.testing.assert_array_equal(orifice_root(dp, 0.0), np.sqrt(np.maximum(dp, 0.0)))
+    reg = orifice_root(dp, 1e4)
+    np.testing.assert_array_equal(reg[:3], 0.0)
+    np.testing.assert_allclose(reg[3:], regularised_sqrt(dp[3:], 1e4), rtol=1e-15)
 
 
 def test_remainder_is_what_the_retained_linear_part_leaves() -> None:
