@@ -2,11 +2,13 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_law.py [--calls N] [--rate HZ]
+    .venv/bin/python benchmarks/bench_law.py [--calls N] [--rate HZ] [--method M] [--reference]
 
-The paper rig, its default design (``"discrete"``, one sample of delay, second-order spool),
-and inputs that move along the paper's reference (steady pressures of the rig with a
-sinusoidal stroke error), so every branch the law takes in a run is exercised.
+The paper rig, its default design (``"discrete"``, one sample of delay, second-order spool;
+``--method naive`` for the paper's continuous design sampled), and inputs that move along the
+paper's reference (steady pressures of the rig with a sinusoidal stroke error), so every branch
+the law takes in a run is exercised. ``--reference`` times `law.reference_step`, the array form
+that `law.step` equals bit for bit.
 """
 
 from __future__ import annotations
@@ -28,10 +30,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--calls", type=int, default=20_000, help="law calls to time")
     ap.add_argument("--rate", type=float, default=500.0, help="controller rate, Hz")
+    ap.add_argument("--method", choices=law.METHODS, default="discrete", help="law design")
+    ap.add_argument(
+        "--reference", action="store_true", help="time law.reference_step (the array form)"
+    )
     args = ap.parse_args()
     rig = load_rig(None)
     n = 4
-    params = law.controller_params(rig, args.rate, delay_samples=1)
+    params = law.controller_params(rig, args.rate, delay_samples=1, method=args.method)
+    fn = law.reference_step if args.reference else law.step
     state = law.initial_state(n, params)
     x = Plant(rig, n_legs=n).x
     p1, p2 = x[:, 2].copy(), x[:, 3].copy()
@@ -47,9 +54,10 @@ def main() -> None:
         y_ref = np.full(n, 0.05 * math.sin(2.0 * math.pi * 0.5 * t))
         y[:] = y_ref - 1e-3 * math.cos(t)
         t0 = clock()
-        state, _u, _ = law.step(params, state, y, ydot, p1, p2, y_ref, F, dF, t)
+        state, _u, _ = fn(params, state, y, ydot, p1, p2, y_ref, F, dF, t)
         samples[k] = clock() - t0
-    print(f"bench_law: law.step, {n} legs, {args.rate:g} Hz design; {machine()}")
+    name = fn.__name__
+    print(f"bench_law: law.{name}, {n} legs, {args.method} {args.rate:g} Hz design; {machine()}")
     print(f"  per call: {fmt(summary_us(samples))}")
 
 
