@@ -91,6 +91,16 @@ def stable_step(c: CylinderCoefficients) -> float:
     return min(RK4_REAL_SAFETY / real, RK4_OSC_SAFETY / osc)
 
 
+def substeps(duration_s: float, dt_max_s: float) -> tuple[float, ...]:
+    """RK4 substeps covering exactly ``duration_s``: full ones of ``dt_max_s``, a shorter last.
+
+    The count is ``ceil(duration_s / dt_max_s)`` with a relative tolerance, so 1 ms over
+    0.1 ms steps is 10 steps, not 11; none for ``duration_s = 0``.
+    """
+    n = math.ceil(duration_s / dt_max_s * (1.0 - 1e-12)) if duration_s > 0 else 0
+    return (dt_max_s,) * (n - 1) + (duration_s - (n - 1) * dt_max_s,) if n else ()
+
+
 def _clamp(c: CylinderCoefficients, x: FloatArray, p_lo: float, p_hi: float) -> int:
     """Clamp pressures and the spool of ``x`` in place; return how many values were clamped."""
     n = 0
@@ -242,13 +252,9 @@ class Plant:
         self._steps: tuple[float, tuple[float, ...]] = (0.0, ())
 
     def _substeps(self, duration_s: float) -> tuple[float, ...]:
-        """Full substeps of `dt_max_s` and a shortened last one, s (the last duration's kept)."""
+        """`substeps` of ``duration_s``, s (the last duration's are kept)."""
         if duration_s != self._steps[0]:
-            dt = self.dt_max_s
-            # ceil with a relative tolerance, so 1 ms / (0.1 ms) is 10 steps, not 11
-            n = math.ceil(duration_s / dt * (1.0 - 1e-12)) if duration_s > 0 else 0
-            steps = (dt,) * (n - 1) + (duration_s - (n - 1) * dt,) if n else ()
-            self._steps = (duration_s, steps)
+            self._steps = (duration_s, substeps(duration_s, self.dt_max_s))
         return self._steps[1]
 
     def advance(self, u_cmd: FloatArray, F_L: FloatArray, duration_s: float) -> FloatArray:

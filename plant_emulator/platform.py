@@ -19,6 +19,7 @@ the coupled platform") derives it and lists the assumptions.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -55,16 +56,20 @@ from plant_emulator.integrator import (
     RK4_OSC_SAFETY,
     RK4_REAL_SAFETY,
     _check_legs,
-    _clamp,
     mode_rates,
     pressure_bounds,
+    substeps,
 )
-from plant_emulator.rk4_kernel import Rk4Kernel
+from plant_emulator.rk4_kernel import LegRates, ScalarRk4
 
 N_LEGS: Final = 4
 TRAVEL_MARGIN: Final = 1.5
 """`leg_travel` allows for strokes this much beyond the workspace's (``"stroke"`` volumes)."""
 PLATFORM_STATE_NAMES: Final = ("roll", "pitch", "yaw", "omega_x", "omega_y", "omega_z")
+Rotation = tuple[float, float, float, float, float, float, float, float, float]
+"""A rotation matrix row by row."""
+LegMotion = tuple[float, float, float, float, float]
+"""One leg's ``(y, ydot, J_w row)``: m, m/s, m/rad (3 values)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -363,128 +368,125 @@ class CoupledPlant:
         self.travel_m = leg_travel(self.geom)
         self.travel_events = 0
         self.dt_max_s = coupled_stable_step(self.c, self.geom, self.params, self.travel_m)
-        self._p_bounds = pressure_bounds(self.c)
-        self._kernel = Rk4Kernel(self.c, N_LEGS)
         self._setup_fast_path()
-        self._legs(self.q, self.x)
+        self._set_leg_motion()
 
     # --- fast right-hand side ----------------------------------------------------------------
 
     def _setup_fast_path(self) -> None:
-        g, c = self.geom, self.c
-        self._b = np.ascontiguousarray(g.platform_joints)
-        self._d = g.centre - g.base_joints  # B_5 - A_i; leg vector v = R b + d
-        # r x v = r x d = -[d]x r: one (4, 3, 3) matmul per evaluation
-        D = np.zeros((N_LEGS, 3, 3))
-        for i, (dx_, dy_, dz_) in enumerate(self._d):
-            D[i] = -np.array([[0.0, -dz_, dy_], [dz_, 0.0, -dx_], [-dy_, dx_, 0.0]])
-        self._D = D
-        self._L0 = np.array(g.neutral_lengths)
-        self._area = np.array([c.A6, -c.A7])
-        self._I = [float(v) for v in self.params.inertia_b5]
-        self._w_g = self.params.mass_kg * self.params.gravity_mps2 * self.params.com_height_m
-        self._R = np.empty((3, 3))
-        self._r = np.empty((N_LEGS, 3))
-        self._v = np.empty((N_LEGS, 3))
-        self._L = np.empty(N_LEGS)
-        self._Jw = np.empty((N_LEGS, 3))
-        self._F = np.empty(N_LEGS)
-        n = N_LEGS
-        self._kq = [np.empty(6) for _ in range(4)]
-        self._kx = [np.empty((n, N_STATES)) for _ in range(4)]
-        self._qs = np.empty(6)
-        self._xs = np.empty((n, N_STATES))
+        g, c, p = self.geom, self.c, self.params
+        # per leg: platform joint b (platform frame), d = B_5 - A_i (leg vector R b + d), L_0
+        self._leg_consts = tuple(
+            (*b, *d, L0)
+            for b, d, L0 in zip(
+                g.platform_joints.tolist(),
+                (g.centre - g.base_joints).tolist(),
+                np.asarray(g.neutral_lengths, dtype=float).tolist(),
+                strict=True,
+            )
+        )
+        self._inertia = tuple(float(v) for v in p.inertia_b5)
+        self._w_g = p.mass_kg * p.gravity_mps2 * p.com_height_m
+        self._hydraulics = ScalarRk4(c, *pressure_bounds(c))
 
-    def _legs(self, q: FloatArray, x: FloatArray) -> None:
-        """Write the legs' ``y``, ``ydot`` of the platform state ``q`` into ``x``; keep R, J_w."""
-        roll, pitch, yaw = float(q[0]), float(q[1]), float(q[2])
+    def _legs(self, q: Sequence[float]) -> tuple[Rotation, list[LegMotion]]:
+        """``R`` (row by row) and each leg's ``(y, ydot, J_w row)`` at the platform state ``q``.
+
+        ``y_i = L_i - L_i,neutral`` with ``L_i = |R b_i + d_i|``, ``J_w,i = (r_i x d_i) / L_i``
+        (``r_i = R b_i``; `hil.kinematics.jacobian_omega`), ``ydot_i = J_w,i . omega``.
+        """
+        roll, pitch, yaw, wx, wy, wz = q[0], q[1], q[2], q[3], q[4], q[5]
         cr, sr = math.cos(roll), math.sin(roll)
         cp, sp = math.cos(pitch), math.sin(pitch)
         cy, sy = math.cos(yaw), math.sin(yaw)
-        R = self._R
-        R[0, 0], R[0, 1], R[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
-        R[1, 0], R[1, 1], R[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
-        R[2, 0], R[2, 1], R[2, 2] = -sp, cp * sr, cp * cr
-        r, v, L, Jw = self._r, self._v, self._L, self._Jw
-        np.matmul(self._b, R.T, out=r)
-        np.add(r, self._d, out=v)
-        np.multiply(v, v, out=v)
-        np.sum(v, axis=1, out=L)
-        np.sqrt(L, out=L)
-        np.matmul(self._D, r[:, :, None], out=Jw[:, :, None])
-        Jw /= L[:, None]
-        np.subtract(L, self._L0, out=x[:, Y])
-        np.matmul(Jw, q[3:], out=x[:, YDOT])
+        R = (
+            cy * cp,
+            cy * sp * sr - sy * cr,
+            cy * sp * cr + sy * sr,
+            sy * cp,
+            sy * sp * sr + cy * cr,
+            sy * sp * cr - cy * sr,
+            -sp,
+            cp * sr,
+            cp * cr,
+        )
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        legs = []
+        for bx, by, bz, dx, dy, dz, L0 in self._leg_consts:
+            rx = R00 * bx + R01 * by + R02 * bz
+            ry = R10 * bx + R11 * by + R12 * bz
+            rz = R20 * bx + R21 * by + R22 * bz
+            vx, vy, vz = rx + dx, ry + dy, rz + dz
+            L = math.sqrt(vx * vx + vy * vy + vz * vz)
+            jx, jy, jz = (ry * dz - rz * dy) / L, (rz * dx - rx * dz) / L, (rx * dy - ry * dx) / L
+            legs.append((L - L0, jx * wx + jy * wy + jz * wz, jx, jy, jz))
+        return R, legs
 
-    def _deriv(self, q: FloatArray, x: FloatArray, dq: FloatArray, dx: FloatArray) -> None:
-        """``dq, dx = coupled_derivatives(...)`` for the held command; writes ``y``, ``ydot``
-        of ``x`` and leaves ``dx[:, Y]``, ``dx[:, YDOT]`` unspecified."""
-        self._legs(q, x)
-        self._kernel.deriv(x, dx)
-        F = self._F
-        np.matmul(x[:, P1 : P2 + 1], self._area, out=F)
-        F -= self.c.k_f * x[:, YDOT]
-        tx, ty, tz = (self._Jw.T @ F).tolist()
-        R = self._R.tolist()
-        wx, wy, wz = float(q[3]), float(q[4]), float(q[5])
+    def _rates(self, s: list[float], hydraulics: Sequence[LegRates]) -> list[float]:
+        """``d s/dt`` of ``s = (q, p1, p2, xv, xv_dot of each leg)``, `coupled_derivatives`.
+
+        ``hydraulics`` are the legs' `ScalarRk4.rates` for the held commands (no load input).
+        """
+        R, legs = self._legs(s)
+        c = self.c
+        A6, A7, k_f = c.A6, c.A7, c.k_f
+        out = [0.0] * 6
+        tx = ty = tz = 0.0
+        k = 6
+        for (y, ydot, jx, jy, jz), f in zip(legs, hydraulics, strict=True):
+            p1, p2, xv, xd = s[k], s[k + 1], s[k + 2], s[k + 3]
+            out.extend(f(y, ydot, p1, p2, xv, xd)[P1:])
+            F = A6 * p1 - A7 * p2 - k_f * ydot  # leg_forces
+            tx += jx * F
+            ty += jy * F
+            tz += jz * F
+            k += 4
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        wx, wy, wz = s[3], s[4], s[5]
         wg = self._w_g
-        tx -= wg * R[1][2]  # gravity_torque
-        ty += wg * R[0][2]
+        tx -= wg * R12  # gravity_torque
+        ty += wg * R02
         # body-frame rates: I_w w = R I R^T w; d(w)/dt = R I^-1 R^T (tau - w x I_w w)
-        Ix, Iy, Iz = self._I
-        bx = R[0][0] * wx + R[1][0] * wy + R[2][0] * wz
-        by = R[0][1] * wx + R[1][1] * wy + R[2][1] * wz
-        bz = R[0][2] * wx + R[1][2] * wy + R[2][2] * wz
-        hx = R[0][0] * Ix * bx + R[0][1] * Iy * by + R[0][2] * Iz * bz
-        hy = R[1][0] * Ix * bx + R[1][1] * Iy * by + R[1][2] * Iz * bz
-        hz = R[2][0] * Ix * bx + R[2][1] * Iy * by + R[2][2] * Iz * bz
+        Ix, Iy, Iz = self._inertia
+        bx = R00 * wx + R10 * wy + R20 * wz
+        by = R01 * wx + R11 * wy + R21 * wz
+        bz = R02 * wx + R12 * wy + R22 * wz
+        hx = R00 * Ix * bx + R01 * Iy * by + R02 * Iz * bz
+        hy = R10 * Ix * bx + R11 * Iy * by + R12 * Iz * bz
+        hz = R20 * Ix * bx + R21 * Iy * by + R22 * Iz * bz
         tx -= wy * hz - wz * hy
         ty -= wz * hx - wx * hz
         tz -= wx * hy - wy * hx
-        ax = (R[0][0] * tx + R[1][0] * ty + R[2][0] * tz) / Ix
-        ay = (R[0][1] * tx + R[1][1] * ty + R[2][1] * tz) / Iy
-        az = (R[0][2] * tx + R[1][2] * ty + R[2][2] * tz) / Iz
-        pitch, yaw = float(q[1]), float(q[2])
+        ax = (R00 * tx + R10 * ty + R20 * tz) / Ix
+        ay = (R01 * tx + R11 * ty + R21 * tz) / Iy
+        az = (R02 * tx + R12 * ty + R22 * tz) / Iz
+        pitch, yaw = s[1], s[2]
         cy, sy = math.cos(yaw), math.sin(yaw)
         a = (cy * wx + sy * wy) / math.cos(pitch)
-        dq[0] = a
-        dq[1] = -sy * wx + cy * wy
-        dq[2] = wz + math.sin(pitch) * a
-        dq[3] = R[0][0] * ax + R[0][1] * ay + R[0][2] * az
-        dq[4] = R[1][0] * ax + R[1][1] * ay + R[1][2] * az
-        dq[5] = R[2][0] * ax + R[2][1] * ay + R[2][2] * az
+        out[0] = a
+        out[1] = -sy * wx + cy * wy
+        out[2] = wz + math.sin(pitch) * a
+        out[3] = R00 * ax + R01 * ay + R02 * az
+        out[4] = R10 * ax + R11 * ay + R12 * az
+        out[5] = R20 * ax + R21 * ay + R22 * az
+        return out
 
-    def _step(self, h: float) -> None:
-        """One RK4 step of ``h`` s of ``q`` and the legs' hydraulic columns, in place."""
-        q, x, qs, xs = self.q, self.x, self._qs, self._xs
-        (k1q, k2q, k3q, k4q), (k1x, k2x, k3x, k4x) = self._kq, self._kx
-        d = self._deriv
-        d(q, x, k1q, k1x)
-        np.multiply(k1q, 0.5 * h, out=qs)
-        qs += q
-        np.multiply(k1x, 0.5 * h, out=xs)
-        xs += x
-        d(qs, xs, k2q, k2x)
-        np.multiply(k2q, 0.5 * h, out=qs)
-        qs += q
-        np.multiply(k2x, 0.5 * h, out=xs)
-        xs += x
-        d(qs, xs, k3q, k3x)
-        np.multiply(k3q, h, out=qs)
-        qs += q
-        np.multiply(k3x, h, out=xs)
-        xs += x
-        d(qs, xs, k4q, k4x)
-        for k1, k2, k3, k4, s in ((k1q, k2q, k3q, k4q, q), (k1x, k2x, k3x, k4x, x)):
-            k2 += k3
-            k2 *= 2.0
-            k1 += k4
-            k1 += k2
-            k1 *= h / 6.0
-            s += k1
-        if self._kernel.ideal:
-            x[:, XV] = self._kernel.u_sat
-            x[:, XV_DOT] = 0.0
+    def _step(self, s: list[float], hydraulics: Sequence[LegRates], h: float) -> list[float]:
+        """One classical RK4 step of ``h`` s of `_rates`, a new list (no clamping)."""
+        f, hh = self._rates, 0.5 * h
+        k1 = f(s, hydraulics)
+        k2 = f([a + hh * b for a, b in zip(s, k1, strict=True)], hydraulics)
+        k3 = f([a + hh * b for a, b in zip(s, k2, strict=True)], hydraulics)
+        k4 = f([a + h * b for a, b in zip(s, k3, strict=True)], hydraulics)
+        h6 = h / 6.0
+        return [
+            a + (b1 + b4 + 2.0 * (b2 + b3)) * h6
+            for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
+        ]
+
+    def _set_leg_motion(self) -> None:
+        """Write the legs' ``y``, ``ydot`` of the platform state into `x`."""
+        self.x[:, Y : YDOT + 1] = [leg[:2] for leg in self._legs(self.q.tolist())[1]]
 
     # --- public ------------------------------------------------------------------------------
 
@@ -514,19 +516,35 @@ class CoupledPlant:
         u = _check_legs("u_cmd", u_cmd, N_LEGS)
         if not (math.isfinite(duration_s) and duration_s >= 0):
             raise ConfigError(f"duration_s: must be finite and >= 0 s, got {duration_s!r}")
-        dt = self.dt_max_s
-        n_steps = math.ceil(duration_s / dt * (1.0 - 1e-12)) if duration_s > 0 else 0
-        p_lo, p_hi = self._p_bounds
-        self._kernel.set_inputs(u, np.zeros(N_LEGS))
-        for i in range(n_steps):
-            h = dt if i < n_steps - 1 else duration_s - (n_steps - 1) * dt
-            self._step(h)
-            self.clamp_events += _clamp(self.c, self.x, p_lo, p_hi)
-        self._legs(self.q, self.x)
+        steps = substeps(duration_s, self.dt_max_s)
+        if steps:
+            self._integrate(u.tolist(), steps)
+        self._set_leg_motion()
         if np.abs(self.x[:, Y]).max() > self.travel_m:
             self.travel_events += 1
         self.t_s += duration_s
         return self.x.copy()
+
+    def _integrate(self, u_cmd: list[float], steps_s: Sequence[float]) -> None:
+        """RK4 substeps of `_rates` over Python floats, clamping each leg after each one."""
+        hyd = self._hydraulics
+        lim = hyd.spool_limit
+        u_sat = [lim if u > lim else -lim if u < -lim else u for u in u_cmd]
+        rates = [hyd.rates(u, 0.0) for u in u_sat]
+        x = self.x
+        if hyd.ideal:  # the spool is clip(u_cmd), at rest (integrator.rk4_step)
+            x[:, XV] = u_sat
+            x[:, XV_DOT] = 0.0
+        s = self.q.tolist() + x[:, P1:].ravel().tolist()
+        clamp, n_clamped = hyd.clamp, 0
+        for h in steps_s:
+            s = self._step(s, rates, h)
+            for k in range(6, len(s), 4):
+                s[k], s[k + 1], s[k + 2], s[k + 3], n = clamp(s[k], s[k + 1], s[k + 2], s[k + 3])
+                n_clamped += n
+        self.q[:] = s[:6]
+        x[:, P1:] = np.reshape(s[6:], (N_LEGS, N_STATES - P1))
+        self.clamp_events += n_clamped
 
     @property
     def rpy(self) -> FloatArray:
@@ -539,9 +557,8 @@ class CoupledPlant:
         return self.q[3:].copy()
 
     def jacobian_omega(self) -> FloatArray:
-        """``J_w`` at the current pose (no workspace check), shape (4, 3), a copy."""
-        self._legs(self.q, self.x)
-        return self._Jw.copy()
+        """``J_w`` at the current pose (no workspace check), shape (4, 3), a new array."""
+        return np.array([leg[2:] for leg in self._legs(self.q.tolist())[1]])
 
     def leg_forces(self) -> FloatArray:
         """Forces of the legs on the platform, ``A6 p1 - A7 p2 - k_f ydot``, N, shape (4,)."""

@@ -1,35 +1,18 @@
-"""Fast right-hand sides of `hydraulics.derivatives` for the emulator's inner loops.
+"""Scalar RK4 of `hydraulics.derivatives` for the emulator's inner loops.
 
-`hydraulics.derivatives` is the readable statement of eqs. (3)-(5); this module computes the
-same right-hand side faster, because at 4 legs numpy's per-call overhead, not arithmetic, is
-the cost:
-
-- `ScalarRk4`: `integrator.Plant`'s RK4 substeps with their clamps, leg by leg over Python
-  floats (the legs of `Plant` are independent);
-- `Rk4Kernel`: the right-hand side on preallocated ``(n, 6)`` buffers, for
-  `platform.CoupledPlant`, whose legs are coupled through the platform in every stage.
-
-The tests check both against `hydraulics.derivatives` and `integrator.rk4_step`.
+`hydraulics.derivatives` is the readable statement of eqs. (3)-(5) over ``(N, 6)`` arrays and
+`integrator.rk4_step` its RK4 step with the clamps. At 4 legs their cost is numpy's per-call
+overhead, not arithmetic (16 right-hand sides per 2 ms period), so the loops compute the same
+thing over Python floats: `ScalarRk4.advance` integrates `integrator.Plant`'s independent legs,
+and `ScalarRk4.rates` and `ScalarRk4.clamp` serve `platform.CoupledPlant`, whose legs are
+coupled through the platform in every stage. The tests check both against the reference.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-import numpy as np
-import numpy.typing as npt
-
-from plant_emulator.hydraulics import (
-    N_STATES,
-    P1,
-    P2,
-    XV,
-    XV_DOT,
-    YDOT,
-    CylinderCoefficients,
-    FloatArray,
-    Y,
-)
+from plant_emulator.hydraulics import CylinderCoefficients, FloatArray
 
 LegState = tuple[float, float, float, float, float, float]
 """One leg's state or its time derivative, the columns of `hydraulics.STATE_NAMES`."""
@@ -120,6 +103,35 @@ class ScalarRk4:
 
         return f
 
+    def clamp(
+        self, p1: float, p2: float, xv: float, xd: float
+    ) -> tuple[float, float, float, float, int]:
+        """``integrator._clamp`` of one leg: the pressures, the spool and how many were clamped.
+
+        Pressures to ``[p_lo, p_hi]`` (relief valve, tank floor), the spool to
+        ``+/- spool_limit`` with the velocity pointing further out zeroed (end stops; an
+        ``"ideal"`` spool is ``clip(u_cmd)`` and never beyond them). NaN is left as it is.
+        """
+        p_lo, p_hi, lim = self.p_lo, self.p_hi, self.spool_limit
+        n = 0
+        if p1 < p_lo:
+            p1, n = p_lo, n + 1
+        elif p1 > p_hi:
+            p1, n = p_hi, n + 1
+        if p2 < p_lo:
+            p2, n = p_lo, n + 1
+        elif p2 > p_hi:
+            p2, n = p_hi, n + 1
+        if xv > lim:
+            xv, n = lim, n + 1
+            if xd > 0.0:
+                xd = 0.0
+        elif xv < -lim:
+            xv, n = -lim, n + 1
+            if xd < 0.0:
+                xd = 0.0
+        return p1, p2, xv, xd, n
+
     def advance(
         self, x: FloatArray, u_cmd: Sequence[float], F_L: Sequence[float], steps_s: Sequence[float]
     ) -> int:
@@ -173,143 +185,9 @@ class ScalarRk4:
                 p2 += (a3 + d3 + 2.0 * (b3 + c3)) * h6
                 xv += (a4 + d4 + 2.0 * (b4 + c4)) * h6
                 xd += (a5 + d5 + 2.0 * (b5 + c5)) * h6
-                # clamps (integrator._clamp): relief valve / tank floor, spool end stops
-                if p1 < p_lo:
-                    p1, n_clamped = p_lo, n_clamped + 1
-                elif p1 > p_hi:
-                    p1, n_clamped = p_hi, n_clamped + 1
-                if p2 < p_lo:
-                    p2, n_clamped = p_lo, n_clamped + 1
-                elif p2 > p_hi:
-                    p2, n_clamped = p_hi, n_clamped + 1
-                if xv > lim:  # never for an ideal spool: it is clip(u_cmd)
-                    xv, n_clamped = lim, n_clamped + 1
-                    if xd > 0.0:
-                        xd = 0.0
-                elif xv < -lim:
-                    xv, n_clamped = -lim, n_clamped + 1
-                    if xd < 0.0:
-                        xd = 0.0
+                if not (p_lo <= p1 <= p_hi and p_lo <= p2 <= p_hi and -lim <= xv <= lim):
+                    p1, p2, xv, xd, n = self.clamp(p1, p2, xv, xd)
+                    n_clamped += n
             rows[i] = [y, v, p1, p2, xv, xd]
         x[:] = rows
         return n_clamped
-
-
-class Rk4Kernel:
-    """Right-hand side of `hydraulics.derivatives` for ``n`` legs on reused buffers.
-
-    It uses that the model is linear but for the orifice flows and the stroke-dependent
-    compliances::
-
-        dx = J x + b(u, F_L) + flows(x),   pressure rows scaled by 1/xi(y) for "stroke" volumes
-
-    with ``J`` constant (6 x 6) and ``b`` fixed while the command and load are held.
-
-    Parameters
-    ----------
-    c : CylinderCoefficients
-    n : int
-        Number of legs.
-    """
-
-    def __init__(self, c: CylinderCoefficients, n: int) -> None:
-        self.c = c
-        self.n = n
-        self.ideal = c.spool_model == "ideal"
-        self.stroke = c.volume_model == "stroke"
-        lim = c.spool_limit
-        self.lim = lim
-        # linear part, pressure rows as xi * dp/dt (eqs. (3)-(4) without the orifice flows)
-        J = np.zeros((N_STATES, N_STATES))
-        J[Y, YDOT] = 1.0
-        J[YDOT, YDOT] = -c.k_f / c.M_a
-        J[YDOT, P1] = c.A6 / c.M_a
-        J[YDOT, P2] = -c.A7 / c.M_a
-        J[P1, YDOT] = -c.A6
-        J[P1, P1] = -(c.Ci + c.Ce)
-        J[P1, P2] = c.Ci
-        J[P2, YDOT] = c.A7
-        J[P2, P1] = c.Ci
-        J[P2, P2] = -(c.Ci + c.Ce)
-        if not self.ideal:
-            w = c.omega_v
-            J[XV, XV_DOT] = 1.0
-            J[XV_DOT, XV] = -w * w
-            J[XV_DOT, XV_DOT] = -2.0 * c.zeta_v * w
-        # orifice gains with the sign of each chamber's row: +q5 into 1, -q6 out of 2
-        kk = np.array([c.k5, -c.k6])
-        ce_p0 = np.full(2, c.Ce * c.p_0)
-        if self.stroke:
-            half = 0.5 * c.stroke
-            self.xi_mid = np.array(
-                [(c.V_d1 + c.A6 * half) / c.E + c.hose1, (c.V_d2 + c.A7 * half) / c.E + c.hose2]
-            )
-            self.xi_slope = np.array([c.A6 / c.E, -c.A7 / c.E])
-            self.half = half
-        else:
-            inv_xi = 1.0 / np.array([c.V01 / c.E + c.hose1, c.V02 / c.E + c.hose2])
-            J[P1 : P2 + 1, :] *= inv_xi[:, None]
-            kk *= inv_xi
-            ce_p0 *= inv_xi
-        self.JT = np.ascontiguousarray(J.T)
-        self.kk = kk
-        self.ce_p0 = ce_p0
-        self.r2 = c.dp_reg * c.dp_reg
-        # dp of the extending and retracting edges: m*P + a and b - m*P
-        self.m = np.array([-1.0, 1.0])
-        self.a = np.array([c.p_s, -c.p_0])
-        self.b_ret = np.array([-c.p_0, c.p_s])
-        # buffers
-        self.b = np.zeros((n, N_STATES))
-        self.u_sat = np.zeros(n)
-        self.xv = np.empty(n)
-        self.ext: npt.NDArray[np.bool_] = np.empty((n, 1), dtype=bool)
-        self.pm, self.dp, self.t = (np.empty((n, 2)) for _ in range(3))
-        self.ix = np.empty((n, 2))
-        self.yc = np.empty(n)
-
-    def set_inputs(self, u_cmd: FloatArray, F_L: FloatArray) -> None:
-        """Hold the spool command ``u_cmd`` (m) and the load ``F_L`` (N), shapes ``(n,)``."""
-        c = self.c
-        np.clip(u_cmd, -self.lim, self.lim, out=self.u_sat)
-        b = self.b
-        np.multiply(F_L, -1.0 / c.M_a, out=b[:, YDOT])
-        b[:, P1 : P2 + 1] = self.ce_p0
-        if not self.ideal:
-            np.multiply(self.u_sat, c.omega_v**2, out=b[:, XV_DOT])
-
-    def deriv(self, x: FloatArray, out: FloatArray) -> None:
-        """``out = derivatives(c, x, u_cmd, F_L)`` for the held inputs."""
-        np.matmul(x, self.JT, out=out)
-        out += self.b
-        if self.ideal:
-            xv = self.u_sat
-        else:
-            xv = self.xv
-            np.maximum(x[:, XV], -self.lim, out=xv)
-            np.minimum(xv, self.lim, out=xv)
-        xv2 = xv[:, None]
-        P = x[:, P1 : P2 + 1]
-        pm, dp, t = self.pm, self.dp, self.t
-        np.multiply(P, self.m, out=pm)
-        np.subtract(self.b_ret, pm, out=dp)
-        np.add(pm, self.a, out=pm)
-        np.greater_equal(xv2, 0.0, out=self.ext)
-        np.copyto(dp, pm, where=self.ext)
-        # regularised square root, hydraulics.regularised_sqrt
-        np.multiply(dp, dp, out=t)
-        t += self.r2
-        np.power(t, -0.25, out=t)
-        t *= dp
-        t *= xv2
-        t *= self.kk
-        dP = out[:, P1 : P2 + 1]
-        dP += t
-        if self.stroke:
-            yc = self.yc
-            np.maximum(x[:, Y], -self.half, out=yc)
-            np.minimum(yc, self.half, out=yc)
-            ix = self.ix
-            np.multiply(yc[:, None], self.xi_slope, out=ix)
-            ix += self.xi_mid
-            dP /= ix

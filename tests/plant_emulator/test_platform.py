@@ -19,7 +19,7 @@ from hil.kinematics import (
     rpy_rate_matrix,
 )
 from plant_emulator.hydraulics import P1, P2, XV, XV_DOT, YDOT, Y
-from plant_emulator.integrator import mode_rates, stable_step
+from plant_emulator.integrator import _clamp, mode_rates, pressure_bounds, stable_step
 from plant_emulator.platform import (
     CoupledPlant,
     PlatformParams,
@@ -229,12 +229,13 @@ def test_fast_path_matches_the_reference(
         x[:, XV_DOT] = RNG.uniform(-1, 1, 4)
         u = RNG.uniform(-1.2, 1.2, 4) * c.spool_limit
         dq_ref, dx_ref = coupled_derivatives(c, plant.geom, plant.params, q, x, u)
-        plant._kernel.set_inputs(u, np.zeros(4))
-        dq, dx = np.empty(6), np.empty((4, 6))
-        plant._deriv(q, x.copy(), dq, dx)
+        u_sat = np.clip(u, -c.spool_limit, c.spool_limit).tolist()
+        rates = [plant._hydraulics.rates(ui, 0.0) for ui in u_sat]
+        d = plant._rates(q.tolist() + x[:, P1:].ravel().tolist(), rates)
+        dq, dx = np.array(d[:6]), np.reshape(d[6:], (4, 4))
         np.testing.assert_allclose(dq, dq_ref, rtol=1e-12, atol=1e-12 * np.abs(dq_ref).max())
         ref = dx_ref[:, P1:]
-        np.testing.assert_allclose(dx[:, P1:], ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+        np.testing.assert_allclose(dx, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
 
 
 @pytest.mark.parametrize("volume_model", ["constant", "stroke"])
@@ -264,6 +265,45 @@ def test_advance_is_rk4_of_the_reference(volume_model: VolumeModel) -> None:
     assert plant.t_s == pytest.approx(3.4 * dt)
     before = plant.x.copy()
     np.testing.assert_array_equal(plant.advance(u, 0.0), before)
+
+
+@pytest.mark.parametrize("spool_model", ["ideal", "second_order"])
+def test_advance_clamps_each_substep_like_the_reference(spool_model: SpoolModel) -> None:
+    """From pressures at the relief and tank bounds and a spool racing to its stop: every
+    substep is RK4 of coupled_derivatives followed by `integrator._clamp`, counts included."""
+    plant = CoupledPlant(variant(spool_model=spool_model), rpy0=TILT, omega0=[0.1, 0, -0.1])
+    c, geom, p = plant.c, plant.geom, plant.params
+    p_lo, p_hi = pressure_bounds(c)
+    lim = c.spool_limit
+    u = np.array([1.5, -1.5, 0.7, -0.2]) * lim
+    plant.x[:, P1] = [p_hi - 1e3, p_lo + 1e3, p_hi - 1e3, 0.5 * p_hi]
+    plant.x[:, P2] = [p_lo + 1e3, p_hi - 1e3, 0.5 * p_hi, p_lo + 1e3]
+    if spool_model == "ideal":
+        plant.x[:, XV], plant.x[:, XV_DOT] = np.clip(u, -lim, lim), 0.0
+    else:
+        plant.x[:, XV], plant.x[:, XV_DOT] = [0.99 * lim, -0.99 * lim, 0.0, 0.0], [50, -50, 0, 0]
+    s = np.concatenate([plant.q, plant.x.ravel()])
+
+    def f(s: np.ndarray) -> np.ndarray:
+        dq, dx = coupled_derivatives(c, geom, p, s[:6], s[6:].reshape(4, 6), u)
+        return np.concatenate([dq, dx.ravel()])
+
+    dt = plant.dt_max_s
+    n_ref = 0
+    for h in (dt, dt, dt, 0.4 * dt):
+        k1 = f(s)
+        k2 = f(s + 0.5 * h * k1)
+        k3 = f(s + 0.5 * h * k2)
+        k4 = f(s + h * k3)
+        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        n_ref += _clamp(c, s[6:].reshape(4, 6), p_lo, p_hi)  # a view: clamps s in place
+    plant.advance(u, 3.4 * dt)
+    assert n_ref > 0
+    assert plant.clamp_events == n_ref
+    np.testing.assert_allclose(plant.q, s[:6], rtol=1e-11, atol=1e-14)
+    got, ref = plant.x, s[6:].reshape(4, 6)
+    np.testing.assert_allclose(got[:, P1:], ref[:, P1:], rtol=1e-11, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_array_equal(np.abs(got[:2, XV]), lim)  # at the stops (or clip(u_cmd))
 
 
 def _coupled_jacobian(

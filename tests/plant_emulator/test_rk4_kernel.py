@@ -18,7 +18,7 @@ from plant_emulator.hydraulics import (
     derivatives,
 )
 from plant_emulator.integrator import pressure_bounds, rk4_step, stable_step
-from plant_emulator.rk4_kernel import Rk4Kernel, ScalarRk4
+from plant_emulator.rk4_kernel import ScalarRk4
 from tests.plant_emulator.rigs import MODELS, variant
 
 RNG = np.random.default_rng(23)
@@ -121,20 +121,3 @@ def test_scalar_advance_without_steps_leaves_the_state() -> None:
     before = x.copy()
     assert ScalarRk4(c, *pressure_bounds(c)).advance(x, u.tolist(), F.tolist(), []) == 0
     np.testing.assert_array_equal(x, before)
-
-
-@pytest.mark.parametrize(("volume_model", "spool_model"), MODELS)
-def test_array_kernel_matches_reference_derivatives(
-    volume_model: VolumeModel, spool_model: SpoolModel
-) -> None:
-    c = _coefficients(volume_model, spool_model)
-    n = 32
-    x, u, F = _states(c, n)
-    k = Rk4Kernel(c, n)
-    k.set_inputs(u, F)
-    out = np.empty_like(x)
-    k.deriv(x, out)
-    ref = derivatives(c, x, u, F)
-    scale = np.abs(ref).max(axis=0)
-    np.testing.assert_allclose(out, ref, rtol=1e-10, atol=1e-12 * scale.max())
-    assert np.all(np.abs(out - ref) <= 1e-12 * scale)  # column by column
