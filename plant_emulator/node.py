@@ -48,6 +48,8 @@ from plant_emulator.valve_driver import (
 TRUTH_TOPIC = "/emulator/truth"
 RUNNING = 3  # CTRL_HEARTBEAT State
 SAFE = 4
+VALVE_MODES = tuple(ValveMode)
+"""`ValveMode` by value (the parser's range check keeps ``Mode`` within its value table)."""
 
 
 @dataclass
@@ -200,7 +202,7 @@ class EmulatorNode:
             self.pending[leg] = ValveCommand(
                 setpoint=float(v["SpoolSetpoint"]) / 100.0 * self.spool_limit,
                 enable=bool(v["Enable"]),
-                mode=ValveMode(int(v["Mode"])),
+                mode=VALVE_MODES[int(v["Mode"])],
             )
 
     def _heartbeat(self, t_ns: int) -> None:

@@ -16,7 +16,8 @@ from hil.nodeconfig import NodeConfig, with_changes
 from hil.scenario import LegScenario, Scenario, load_scenario
 from hil.session import memory_buses
 from plant_emulator.hydraulics import P1, P2, XV, YDOT, Y
-from plant_emulator.node import EmulatorNode
+from plant_emulator.node import VALVE_MODES, EmulatorNode
+from plant_emulator.valve_driver import ValveMode
 
 RIG = load_rig()
 CFG = with_changes(NodeConfig(), loop={"mode": "lockstep"})
@@ -67,3 +68,11 @@ def test_frames_carry_the_state_saturated_at_the_signal_ranges() -> None:
         assert abs(status["SpoolActual"] - 100.0 * x[i, XV] / lim) <= 0.005
         assert status["State"] == 0 and status["FaultCode"] == 0  # INIT before the first step
     assert got["ESTOP"]["StopRequest"] == 0
+
+
+def test_valve_modes_cover_the_mode_signal_range() -> None:
+    """Every value the parser lets through (the DBC range of ``Mode``) indexes its mode."""
+    sig = load_bus("valves").get_message_by_name("VALVE_CMD_1").get_signal_by_name("Mode")
+    assert sig.minimum == 0 and sig.maximum is not None
+    for value in range(int(sig.maximum) + 1):
+        assert VALVE_MODES[value] is ValveMode(value)
