@@ -1,4 +1,4 @@
-"""Emulator speed: the plant's real-time factor (1 and 4 legs) and the node's cycle time.
+"""Emulator speed: the plants' real-time factors and the node's cycle time.
 
 Usage::
 
@@ -6,7 +6,8 @@ Usage::
 
 ``Plant.advance`` over 2 ms periods (the 500 Hz loop's zero-order hold: RK4 substeps of
 `integrator.stable_step` and the clamps), the paper rig, the spool swept by a 1 Hz
-sinusoid and a 1 kN load force.
+sinusoid and a 1 kN load force; the coupled plant (``--plant coupled``, the ``tilt``
+scenario: 4 legs and the platform) with the same spool commands.
 
 The node: the embedded pair of ``hil run --bus virtual --no-log`` (both nodes, in-process
 `MemoryBus`) stepped in lockstep like `hil.session.run_embedded`, paper scenario; only the
@@ -33,6 +34,7 @@ from hil.scenario import load_scenario
 from hil.session import design, memory_buses
 from plant_emulator.integrator import Plant
 from plant_emulator.node import EmulatorNode
+from plant_emulator.platform import CoupledPlant
 
 PERIOD_S = 0.002
 
@@ -49,6 +51,21 @@ def _plant_rtf(n: int, duration_s: float) -> tuple[float, int]:
         u[:] = 0.2 * lim * math.sin(2.0 * math.pi * k * PERIOD_S)
         F[:] = 1000.0 * math.sin(2.0 * math.pi * 0.5 * k * PERIOD_S)
         plant.advance(u, F, PERIOD_S)
+    wall = time.perf_counter() - t0
+    sub = math.ceil(PERIOD_S / plant.dt_max_s * (1.0 - 1e-12))
+    return duration_s / wall, sub
+
+
+def _coupled_rtf(duration_s: float) -> tuple[float, int]:
+    rig = load_rig(None)
+    plant = CoupledPlant(rig)
+    lim = rig.valve.spool_limit
+    steps = round(duration_s / PERIOD_S)
+    u = np.zeros(rig.n_legs)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        u[:] = 0.02 * lim * math.sin(2.0 * math.pi * k * PERIOD_S)
+        plant.advance(u, PERIOD_S)
     wall = time.perf_counter() - t0
     sub = math.ceil(PERIOD_S / plant.dt_max_s * (1.0 - 1e-12))
     return duration_s / wall, sub
@@ -109,6 +126,11 @@ def main() -> None:
             f"  plant, {n} leg{'s' if n > 1 else ' '}: real-time factor {rtf:6.1f}x "
             f"({sub} RK4 substeps per period, {PERIOD_S / rtf * 1e6:6.1f} us per period)"
         )
+    rtf, sub = _coupled_rtf(args.duration)
+    print(
+        f"  coupled plant, 4 legs + platform: real-time factor {rtf:6.1f}x "
+        f"({sub} RK4 substeps per period, {PERIOD_S / rtf * 1e6:6.1f} us per period)"
+    )
     total, cycle = _node_cycles(args.node_duration)
     print(f"  node, {args.node_duration:g} s paper scenario, lockstep, no log:")
     print(f"    EmulatorNode.cycle:        {fmt(summary_us(cycle))}")
