@@ -16,16 +16,19 @@ The queue bound is set above N so nothing is dropped; the best of R runs is repo
 
 The *scenario mix* replays what both nodes of ``hil run --bus virtual`` hand to their logs in
 ``S`` simulated seconds of the paper scenario (recorded once with a `MemoryRecorder`: every
-frame rx and tx, the state records, the events) into two `LogWriter` set up as ``hil run``
-does (`hil.session.open_log`: DBCs attached and decoded in the writer thread), one after the
-other; *per item* is the writer's CPU time per logged item (thread time of the whole run,
-close included, over the items written, ``/decoded/*`` records included).
+frame rx and tx, the state records, the events) into two `LogWriter` set up as
+`hil.session.open_log` does (every DBC attached and decoded by the writer), one after the
+other, with the writer thread serialising and with a writer process (``process=True``, what
+``hil run`` uses). *On the loop's GIL* is the CPU time of the calls plus the writer thread
+(close included): what the control loop shares its interpreter with; *child CPU* is the
+writer process's. Per item = over the items written (``/decoded/*`` records included).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 from collections.abc import Callable
@@ -34,12 +37,13 @@ from typing import Any
 
 import can
 
+from hil.can.database import shipped_files
 from hil.config import load_rig
 from hil.logs.writer import LogWriter
-from hil.nodeconfig import NodeConfig, with_changes
+from hil.nodeconfig import ROLES, NodeConfig, with_changes
 from hil.runtime.recorder import MemoryRecorder
 from hil.scenario import load_scenario
-from hil.session import open_log, run_embedded
+from hil.session import run_embedded
 
 
 def _frames(n: int) -> list[can.Message]:
@@ -93,12 +97,13 @@ def _blf(frames: list[can.Message], path: Path) -> tuple[float, float, int]:
     return t1 - t0, t2 - t0, path.stat().st_size
 
 
-def _scenario_calls(duration_s: float) -> tuple[NodeConfig, dict[str, MemoryRecorder]]:
+def _scenario_calls(duration_s: float) -> dict[str, MemoryRecorder]:
+    """What both nodes of a lockstep paper-scenario run hand to their recorders."""
     cfg = with_changes(NodeConfig(), loop={"mode": "lockstep"}, scenario={"duration": duration_s})
     rig = load_rig(None)
     recs = {"emulator": MemoryRecorder(), "controller": MemoryRecorder()}
     run_embedded(cfg, rig, load_scenario("paper", rig.n_legs, duration_s), dict(recs))
-    return cfg, recs
+    return recs
 
 
 def _replay_items(rec: MemoryRecorder) -> list[tuple[Any, ...]]:
@@ -110,16 +115,35 @@ def _replay_items(rec: MemoryRecorder) -> list[tuple[Any, ...]]:
     return items
 
 
+def _scenario_log(path: Path, process: bool) -> LogWriter:
+    """A log set up as `hil.session.open_log` does: every shipped DBC attached and decoded."""
+    log = LogWriter(path, process=process)
+    for role in ROLES:
+        for dbc in shipped_files(role):
+            log.add_dbc(dbc, role, decode=True)
+    return log
+
+
+def _children_cpu_s() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def _mcap_scenario(
-    cfg: NodeConfig, calls: dict[str, list[tuple[Any, ...]]], out: Path
-) -> tuple[float, float, float, int, int]:
-    """Both logs, one after the other: caller s, wall s, writer CPU s, items written, bytes."""
-    caller_s = wall_s = cpu_s = 0.0
+    calls: dict[str, list[tuple[Any, ...]]], out: Path, process: bool
+) -> tuple[float, float, float, float, int, int]:
+    """Both logs, one after the other.
+
+    Returns caller s, wall s (to closed), writer thread CPU s, writer process CPU s, items
+    written, bytes.
+    """
+    caller_s = wall_s = cpu_s = child_s = 0.0
     written = size = 0
     for name, items in calls.items():
-        log = open_log(cfg, name, out, None, {"bench": "true"})
-        assert isinstance(log, LogWriter)
+        path = out / f"{name}.mcap"
+        log = _scenario_log(path, process)
         hooks = (log.frame, log.record, log.event)
+        k0 = _children_cpu_s()
         c0, t0, own0 = time.process_time(), time.perf_counter(), time.thread_time()
         for _t, kind, args in items:
             hooks[kind](*args)
@@ -127,12 +151,13 @@ def _mcap_scenario(
         log.close()
         # process CPU (all threads) minus this thread's: the writer thread's CPU time
         cpu_s += (time.process_time() - c0) - (own1 - own0)
+        child_s += _children_cpu_s() - k0
         caller_s += t1 - t0
         wall_s += time.perf_counter() - t0
         assert log.dropped == 0 and log.errors == 0
         written += sum(log.written.values())
-        size += (out / f"{name}.mcap").stat().st_size
-    return caller_s, wall_s, cpu_s, written, size
+        size += path.stat().st_size
+    return caller_s, wall_s, cpu_s, child_s, written, size
 
 
 def main() -> None:
@@ -163,21 +188,24 @@ def main() -> None:
             f" {size / args.frames:>12.1f}"
         )
     if args.scenario > 0:
-        cfg, recs = _scenario_calls(args.scenario)
-        calls = {name: _replay_items(rec) for name, rec in recs.items()}
+        steps = args.scenario * NodeConfig().loop.rate
+        calls = {name: _replay_items(rec) for name, rec in _scenario_calls(args.scenario).items()}
         n_calls = sum(len(c) for c in calls.values())
-        runs = [_mcap_scenario(cfg, calls, out) for _ in range(args.repeat)]
-        caller_s, wall_s, cpu_s, written, size = min(runs, key=lambda r: r[2])
-        steps = args.scenario * cfg.loop.rate
         print(
-            f"scenario mix, {args.scenario:g} s simulated: {n_calls} recorder calls -> {written} "
-            f"items in 2 logs, best of {args.repeat} (writer CPU)"
+            f"scenario mix, {args.scenario:g} s simulated ({steps:.0f} steps): {n_calls} recorder "
+            f"calls into 2 logs, best of {args.repeat} (by loop-side CPU)"
         )
-        print(
-            f"  writer CPU {cpu_s:6.2f} s = {cpu_s / written * 1e6:5.2f} us/item, "
-            f"{cpu_s / steps * 1e6:6.0f} us/step; onto disk {written / wall_s:>9,.0f} items/s; "
-            f"caller {caller_s / n_calls * 1e6:4.2f} us/call; {size / written:5.1f} bytes/item"
-        )
+        for label, process in (("writer thread", False), ("writer process", True)):
+            runs = [_mcap_scenario(calls, out, process) for _ in range(args.repeat)]
+            caller_s, wall_s, cpu_s, child_s, written, size = min(runs, key=lambda r: r[2])
+            loop_side = caller_s + cpu_s  # what shares the GIL with the loop
+            print(
+                f"  {label:14s} {written} items; on the loop's GIL {loop_side:5.2f} s = "
+                f"{loop_side / steps * 1e6:4.0f} us/step (calls {caller_s / n_calls * 1e6:4.2f} "
+                f"us each, thread {cpu_s / written * 1e6:4.2f} us/item); child CPU "
+                f"{child_s / written * 1e6:4.2f} us/item; onto disk {written / wall_s:>7,.0f} "
+                f"items/s; {size / written:4.1f} B/item"
+            )
 
 
 if __name__ == "__main__":

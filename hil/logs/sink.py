@@ -118,17 +118,21 @@ class Sink:
         except OSError:
             raise
         except Exception as err:  # one bad item must not stop the log
-            self.errors += 1
-            topic = self._topic_of(item)
-            if topic not in self.failed_topics:
-                self.failed_topics.add(topic)
-                self.event(
-                    self.last_t_ns,
-                    LogLevel.ERROR,
-                    "hil.log",
-                    f"could not write an item ({topic}): {type(err).__name__}: {err}",
-                    EventKind.FAULT,
-                )
+            self.failed(item, f"{type(err).__name__}: {err}")
+
+    def failed(self, item: tuple[Any, ...], why: str) -> None:
+        """Count an item that cannot be written; the first of its topic gets a ``fault``."""
+        self.errors += 1
+        topic = self._topic_of(item)
+        if topic not in self.failed_topics:
+            self.failed_topics.add(topic)
+            self.event(
+                self.last_t_ns,
+                LogLevel.ERROR,
+                "hil.log",
+                f"could not write an item ({topic}): {why}",
+                EventKind.FAULT,
+            )
 
     def _topic_of(self, item: tuple[Any, ...]) -> str:
         if item[0] == JSON and item[1] in self.channels:

@@ -32,6 +32,7 @@ from hil.errors import DbcError, LogFileError, NodeError
 from hil.logs import frames
 from hil.logs.chunks import ChunkedWriter
 from hil.logs.dbcs import FrameDecoder, attachment_name, load_dbc
+from hil.logs.logproc import DROPS, WriterProcess
 from hil.logs.schemas import (
     CONTROLLER_STATE_SCHEMA,
     CONTROLLER_STATE_TOPIC,
@@ -64,6 +65,11 @@ _KINDS: Final = frozenset(
 _IDLE_WAIT_S: Final = 0.005
 _BATCH: Final = 16
 """Queue items written between two GIL hand-overs (some 0.1 ms of work)."""
+_SEND_BATCH: Final = 8192
+"""Most queue items per batch sent to a writer process."""
+_FORWARD_PERIOD_S: Final = 0.05
+"""Time between two batches to a writer process while it keeps up: each batch takes the GIL
+from the loop once (a hand-over costs the loop a wake-up on a busy machine)."""
 
 
 class _BusListener(can.Listener):
@@ -92,11 +98,16 @@ class LogWriter(can.Listener):
         Uncompressed size at which a chunk is closed early [bytes].
     channel_names : mapping, optional
         python-can channel (as ``str``) -> logical bus name, for `on_message_received`.
+    process : bool
+        Serialise in a child process (`hil.logs.logproc`): the background thread then only
+        pickles the queued items and pipes them over (~0.2 us per item instead of ~5 us per
+        frame on the caller's GIL). Needs ``output`` to be a path.
 
     Notes
     -----
     A context manager; `close` (= `stop`) drains the queue and finishes the file. With several
-    producer threads the drop count is approximate (unsynchronised increments).
+    producer threads the drop count is approximate (unsynchronised increments). With
+    ``process=True``, `written` and `errors` are known once `close` has returned.
     """
 
     def __init__(
@@ -107,7 +118,10 @@ class LogWriter(can.Listener):
         flush_period_s: float = 0.5,
         chunk_size: int = 256 * 1024,
         channel_names: Mapping[str, str] | None = None,
+        process: bool = False,
     ) -> None:
+        if process and not isinstance(output, str | Path):
+            raise LogFileError("LogWriter: process=True needs a file path, not a file object")
         if max_queue < 1 or not flush_period_s > 0:
             raise LogFileError(
                 f"LogWriter: max_queue must be >= 1 and flush_period_s > 0, got {max_queue}, "
@@ -123,8 +137,6 @@ class LogWriter(can.Listener):
         except OSError as err:
             raise LogFileError(f"cannot create log file {output}: {err.strerror}") from err
         self._owns_file = isinstance(output, str | Path)
-        self._mcap = ChunkedWriter(self._file, chunk_size=chunk_size)
-        self._mcap.start(profile=PROFILE, library=LIBRARY)
         self._queue: deque[tuple[Any, ...]] = deque()
         self._max_queue = max_queue
         self._yield_below = max(1, max_queue // 10)  # backlog above which the writer keeps on
@@ -142,18 +154,36 @@ class LogWriter(can.Listener):
         self._decoder_dbs: dict[str, list[tuple[str | None, Any]]] = {}
         self._wake = threading.Event()
         self._thread = threading.Thread(target=self._run, name="hil-log-writer", daemon=False)
-        self._sink = Sink(self._mcap, self._register(EVENTS_TOPIC, LOG_SCHEMA), self._decoded_ids)
+        events_id = self._register(EVENTS_TOPIC, LOG_SCHEMA)
+        self._sink: Sink | None = None
+        self._proc: WriterProcess | None = None
+        self._result: dict[str, Any] = {}  # the writer process's final figures
+        if process:
+            try:
+                fd = self._file.fileno()
+                self._proc = WriterProcess(fd, chunk_size, flush_period_s, events_id)
+            finally:
+                self._file.close()  # the child writes through its own descriptor
+        else:
+            self._mcap = ChunkedWriter(self._file, chunk_size=chunk_size)
+            self._mcap.start(profile=PROFILE, library=LIBRARY)
+            self._sink = Sink(self._mcap, events_id, self._decoded_ids)
         self._thread.start()
 
     @property
     def written(self) -> dict[str, int]:
-        """Items written so far, per topic (updated by the writer thread)."""
-        return self._sink.written
+        """Items written so far, per topic (updated by the writer thread or, with a writer
+        process, at `close`)."""
+        if self._sink is not None:
+            return self._sink.written
+        return dict(self._result.get("written", {}))
 
     @property
     def errors(self) -> int:
         """Items that could not be written (bad time, value not JSON); see ``fault`` events."""
-        return self._sink.errors
+        if self._sink is not None:
+            return self._sink.errors
+        return int(self._result.get("errors", 0))
 
     # ------------------------------------------------------------------ setup (never dropped)
     def _register(self, topic: str, schema: Mapping[str, Any]) -> int:
@@ -385,8 +415,53 @@ class LogWriter(can.Listener):
         self.close()
 
     # ------------------------------------------------------------------ writer thread
+    def _stats(self) -> dict[str, str]:
+        return {
+            "library": LIBRARY,
+            "written": str(sum(self.written.values())),
+            "dropped": str(self.dropped),
+            "errors": str(self.errors),
+            "max_queue": str(self._max_queue),
+        }
+
+    def _forward(self, proc: WriterProcess) -> None:
+        """Writer-process mode: pickle what the loop queued and pipe it to the child."""
+        main = threading.main_thread()
+        queue = self._queue
+        reported = 0
+        try:
+            while True:
+                if queue:
+                    batch = [queue.popleft() for _ in range(min(len(queue), _SEND_BATCH))]
+                    if self.dropped > reported and len(queue) < self._max_queue // 2:
+                        reported = self.dropped
+                        batch.append((DROPS, reported, self._max_queue))
+                    proc.send(batch)  # the GIL is released while the pipe takes it
+                    if len(queue) < self._yield_below:
+                        self._wake.wait(_FORWARD_PERIOD_S)  # let the loop fill the next batch
+                elif self._closed or not main.is_alive():
+                    break
+                else:
+                    self._wake.wait(_FORWARD_PERIOD_S)
+            if self.dropped > reported:
+                proc.send([(DROPS, self.dropped, self._max_queue)])
+            stats = self._stats()
+            del stats["written"], stats["errors"]  # the child counts those
+            self._result = proc.finish(stats)
+        except BaseException as err:  # the loop must never die silently
+            self._failed = err
+            self._result = proc.wait()
+        finally:
+            self._closed = True
+        if "failed" in self._result:
+            self._failed = LogFileError(str(self._result["failed"]))
+
     def _run(self) -> None:
+        if self._proc is not None:
+            self._forward(self._proc)
+            return
         w = self._sink
+        assert w is not None
         main = threading.main_thread()
         last_flush = time.monotonic()
         try:
@@ -416,16 +491,7 @@ class LogWriter(can.Listener):
                     last_flush = now
             if self.dropped > w.dropped_reported:
                 w.report_drops(self.dropped, self._max_queue)
-            self._mcap.add_metadata(
-                WRITER_STATS_METADATA,
-                {
-                    "library": LIBRARY,
-                    "written": str(sum(self.written.values())),
-                    "dropped": str(self.dropped),
-                    "errors": str(self.errors),
-                    "max_queue": str(self._max_queue),
-                },
-            )
+            self._mcap.add_metadata(WRITER_STATS_METADATA, self._stats())
             self._mcap.finish()
             self._file.flush()
         except BaseException as err:  # the loop must never die silently

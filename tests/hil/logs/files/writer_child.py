@@ -5,6 +5,8 @@ t_ns = i ms) at 1 kHz on the monotonic clock, forever; prints ``ready`` then eve
 ``<i> <time.monotonic()>`` (i = frames logged so far), flushed. The parent SIGKILLs it.
 
 ``writer_child.py noclose OUT``: log 300 frames and exit without closing the writer.
+
+A third argument ``process`` gives the `LogWriter` a writer process (``process=True``).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from hil.logs.writer import LogWriter
 
 def main() -> None:
     mode, out = sys.argv[1], sys.argv[2]
-    w = LogWriter(out)
+    w = LogWriter(out, process=sys.argv[3:] == ["process"])
     if mode == "noclose":
         for i in range(300):
             w.log_frame("valves", i * 1_000_000, 0x123, i.to_bytes(8, "little"))

@@ -1,0 +1,133 @@
+"""logproc: a LogWriter with a writer process writes the same log; ends cleanly on every path."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hil.errors import LogFileError
+from hil.logs.reader import LogFile
+from hil.logs.schemas import EVENTS_TOPIC, WRITER_STATS_METADATA
+from hil.logs.writer import LogWriter
+
+from .conftest import FILES, VALVES_DBC
+
+
+def _fill(w: LogWriter) -> None:
+    w.add_dbc(VALVES_DBC, "valves", decode=True)
+    cid = w.register_json_topic("/x", {"title": "x", "type": "object"})
+    w.add_metadata("gains", {"K": "1"})
+    w.add_attachment("rig.toml", b"x = 1", "text/x-toml")
+    for i in range(300):
+        w.log_frame("valves", 10 + i, 0x100, bytes([i % 256, 0, 0xE8, 0x03]), rx=i % 2 == 0)
+    w.log(cid, 400, {"a": [1.5, float("nan")]})
+    w.log(cid, 401, {"a": object()})  # pickles, is not JSON: the child counts it
+    w.log(cid, 402, {"a": lambda: 0})  # does not even pickle: counted the same way
+    w.log_event(500, "hello")
+
+
+def _rows(path: Path) -> list[tuple[str, int, dict]]:
+    with LogFile(path) as log:
+        return list(log.messages())
+
+
+def test_same_log_as_the_writer_thread(tmp_path: Path) -> None:
+    logs = {}
+    for process in (False, True):
+        path = tmp_path / f"{process}.mcap"
+        with LogWriter(path, process=process) as w:
+            _fill(w)
+        assert (w.errors, w.dropped) == (2, 0)
+        logs[process] = (path, w.written)
+    (thread_path, thread_written), (proc_path, proc_written) = logs[False], logs[True]
+    assert proc_written == thread_written and proc_written["/decoded/VALVE_CMD"] == 300
+
+    def comparable(path: Path) -> list[tuple[str, int, dict]]:
+        # the fault event names the error, which differs: not JSON vs not picklable
+        return [(t, ts, r) for t, ts, r in _rows(path) if t != EVENTS_TOPIC or r["kind"] != "fault"]
+
+    assert comparable(proc_path) == comparable(thread_path)
+    with LogFile(proc_path) as log:
+        meta = log.metadata()
+        assert meta["gains"] == {"K": "1"}
+        stats = meta[WRITER_STATS_METADATA]
+        assert (stats["written"], stats["dropped"], stats["errors"]) == ("603", "0", "2")
+        assert ("rig.toml", "text/x-toml", b"x = 1") in log.attachments()
+    events = [(r["kind"], r["message"]) for t, _, r in _rows(proc_path) if t == EVENTS_TOPIC]
+    assert [k for k, _ in events] == ["fault", "info"]  # one fault per topic, then "hello"
+    assert "(/x)" in events[0][1]
+
+
+def test_needs_a_path() -> None:
+    with pytest.raises(LogFileError, match="needs a file path"):
+        LogWriter(io.BytesIO(), process=True)
+
+
+def test_dead_child_is_a_one_line_error_at_close(tmp_path: Path) -> None:
+    w = LogWriter(tmp_path / "dead.mcap", process=True)
+    w.log_frame("valves", 1, 0x10, b"\x01")
+    os.kill(w._proc._proc.pid, signal.SIGKILL)  # type: ignore[union-attr]
+    deadline = time.monotonic() + 5.0
+    while w.dropped == 0 and time.monotonic() < deadline:  # noticed at the next batch
+        w.log_frame("valves", 2, 0x10, b"\x02")
+        time.sleep(0.01)
+    with pytest.raises(LogFileError, match=r"writing log .*dead\.mcap failed: .*status -9"):
+        w.close()
+    assert w.dropped > 0  # what came after is counted as dropped, not silently lost
+
+
+def test_normal_exit_without_close_finishes_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "noclose.mcap"
+    cmd = [sys.executable, str(FILES / "writer_child.py"), "noclose", str(path), "process"]
+    subprocess.run(cmd, check=True, timeout=30)
+    with LogFile(path) as log:
+        assert log.count() == 300
+        assert log.metadata()[WRITER_STATS_METADATA]["dropped"] == "0"
+
+
+def test_killed_parent_leaves_a_finished_file(tmp_path: Path) -> None:
+    path = tmp_path / "killed.mcap"
+    cmd = [sys.executable, str(FILES / "writer_child.py"), "kill", str(path), "process"]
+    parent = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    try:
+        assert parent.stdout is not None
+        assert parent.stdout.readline().strip() == "ready"
+        for _ in range(4):  # 200 frames logged
+            parent.stdout.readline()
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(timeout=10)
+    finally:
+        parent.kill()
+    deadline = time.monotonic() + 10.0
+    while True:  # the orphaned writer process finishes the file at the end of its input
+        try:
+            with LogFile(path) as log:
+                frames = [int.from_bytes(m.data, "little") for _bus, m in log.frames()]
+                stats = log.metadata()[WRITER_STATS_METADATA]
+            break
+        except LogFileError:
+            assert time.monotonic() < deadline, "the writer process did not finish the file"
+            time.sleep(0.05)
+    assert frames == list(range(len(frames))) and len(frames) >= 100
+    assert "unknown" in stats["dropped"] and json.loads(stats["written"]) == len(frames)
+
+
+def test_drops_are_counted_and_reported_by_the_child(tmp_path: Path) -> None:
+    path = tmp_path / "drops.mcap"
+    with LogWriter(path, process=True, max_queue=20) as w:
+        for i in range(2000):  # far faster than one batch per 50 ms takes them
+            w.log_frame("valves", i, 0x10, b"\x00")
+    assert 0 < w.dropped < 2000
+    rows = _rows(path)
+    frames = [r for t, _, r in rows if t == "/can/valves/frames"]
+    drops = [r for t, _, r in rows if t == EVENTS_TOPIC and r["kind"] == "drop"]
+    assert len(frames) == 2000 - w.dropped
+    assert sum(int(r["message"].split()[1]) for r in drops) == w.dropped
