@@ -131,7 +131,7 @@ def open_log(
     folder = out if out is not None else Path(cfg.log.dir)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{node_name}.mcap"
-    writer = LogWriter(path)
+    writer = LogWriter(path, process=True)  # serialised off the loop's GIL
     writer.add_metadata(
         "run", {"node": node_name, "version": __version__, "command": " ".join(sys.argv), **meta}
     )
