@@ -40,7 +40,6 @@ FINISH: Final = 101  # (FINISH, writer-stats metadata dict)
 BAD: Final = 102  # (BAD, the item with what does not pickle as None, why)
 
 _LENGTH: Final = struct.Struct("<I")
-_NICE: Final = 0  # the writer is background work: a waking control loop preempts it
 _PIPE_SIZE: Final = 1 << 20  # ask for a 1 MiB pipe (Linux F_SETPIPE_SZ): bursts do not block
 
 
@@ -198,11 +197,12 @@ def serve(
 
 
 def _background() -> None:
-    """Leave the CPU to the control loop: normal policy (not the parent's SCHED_FIFO), nice."""
+    """Normal scheduling, not a real-time parent's SCHED_FIFO: the loop preempts the writer.
+
+    (Not niced as well: on a loaded machine a niced writer fell seconds behind the loop.)
+    """
     with contextlib.suppress(OSError, AttributeError):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    with contextlib.suppress(OSError):
-        os.nice(_NICE)
 
 
 def main(argv: list[str]) -> int:

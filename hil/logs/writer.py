@@ -368,8 +368,28 @@ class LogWriter(can.Listener):
 
     # ------------------------------------------------ hil.runtime.recorder.Recorder protocol
     def frame(self, bus: str, msg: can.Message, t_ns: int, tx: bool) -> None:
-        """`Recorder` hook: a frame seen (``tx=False``) or sent on ``bus`` at ``t_ns``."""
-        self.log_can_message(bus, msg, rx=not tx, t_ns=t_ns)
+        """`Recorder` hook: a frame seen (``tx=False``) or sent on ``bus`` at ``t_ns``.
+
+        The nodes call this for every frame: `log_can_message` inlined (same item).
+        """
+        if len(self._queue) >= self._max_queue or self._closed or self._failed is not None:
+            self.dropped += 1
+            return
+        try:  # bool bits in the order of hil.logs.frames' flags
+            flags = (
+                msg.is_extended_id
+                | msg.is_fd << 1
+                | msg.bitrate_switch << 2
+                | msg.error_state_indicator << 3
+                | msg.is_error_frame << 4
+                | msg.is_remote_frame << 5
+                | bool(tx) << 6
+            )
+        except TypeError:  # an attribute that is not a bool (e.g. None)
+            flags = frames.flags_of(msg, not tx)
+        channel = "" if msg.channel is None else str(msg.channel)
+        data = bytes(msg.data)
+        self._queue.append((FRAME, bus, channel, t_ns, msg.arbitration_id, data, flags, msg.dlc))
 
     def record(self, topic: str, t_ns: int, data: Mapping[str, Any]) -> None:
         """`Recorder` hook: a JSON record on ``topic``, declared on first use.

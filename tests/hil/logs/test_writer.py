@@ -10,12 +10,14 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import can
 import pytest
 
 from hil.errors import DbcError, LogFileError
+from hil.logs import frames
 from hil.logs.reader import LogFile
 from hil.logs.recover import recover
 from hil.logs.schemas import (
@@ -274,6 +276,32 @@ def test_recorder_protocol(tmp_path: Path) -> None:
     assert rows[0][1] == 1000 and rows[0][2]["dir"] == "tx"
     ev = [r for t, _, r in rows if t == EVENTS_TOPIC]
     assert [(e["level"], e["kind"]) for e in ev] == [(3, "check_failure"), (2, "info")]
+
+
+def test_recorder_frame_hook_queues_what_log_can_message_does() -> None:
+    w = LogWriter.__new__(LogWriter)  # the queue alone, no thread taking items from it
+    w._queue, w._max_queue, w._closed, w._failed, w.dropped = deque(), 1000, False, None, 0
+    for bits in range(1 << 7):
+        on = [bool(bits >> k & 1) for k in range(7)]
+        msg = can.Message(
+            arbitration_id=0x123,
+            data=b"\x01\x02",
+            is_extended_id=on[0],
+            is_fd=on[1],
+            bitrate_switch=on[2],
+            error_state_indicator=on[3],
+            is_error_frame=on[4],
+            is_remote_frame=on[5],
+            channel="vc" if bits % 2 else None,
+            check=False,
+        )
+        w.frame("valves", msg, bits, tx=on[6])
+        w.log_can_message("valves", msg, rx=not on[6], t_ns=bits)
+        assert w._queue[-1] == w._queue[-2]
+        assert w._queue[-1][6] == frames.flags_of(msg, not on[6]) == bits
+    msg.is_fd = None  # type: ignore[assignment]  # not a bool: the generic path
+    w.frame("valves", msg, 200, tx=False)
+    assert w._queue[-1][6] == frames.flags_of(msg, True)
 
 
 def test_sigterm_and_sigint_close_the_file(tmp_path: Path) -> None:
