@@ -179,6 +179,11 @@ class ControllerParams:
     def __post_init__(self) -> None:
         object.__setattr__(self, "kernel", compile_law(self))
 
+    def __reduce__(self) -> tuple[type[ControllerParams], tuple[object, ...]]:
+        """Pickle the parameters, not the kernel (a closure): unpickling compiles it again."""
+        args = (self.model, self.gains, self.u_limit_m, self.anti_windup)
+        return (ControllerParams, (*args, self.load_compensation, self.predict))
+
 
 @dataclass(frozen=True)
 class ControllerState:

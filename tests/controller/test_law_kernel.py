@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -202,3 +203,22 @@ def test_servo_with_is_servo_update(ell: int) -> None:
         held = np.all(np.isclose(ref, free, rtol=1e-14, atol=1e-15), axis=1) & (e != 0)
         # anti-windup holds some saturated legs' integration; without it, none
         assert held.any() == aw and not held[~saturated].any()
+
+
+def test_params_pickle_and_replace_recompile_the_kernel() -> None:
+    params = _design("no-anti-windup")
+    back = pickle.loads(pickle.dumps(params))
+    assert back.kernel is not params.kernel and not back.anti_windup
+    np.testing.assert_array_equal(back.gains.K_b, params.gains.K_b)
+    rng = np.random.default_rng(3)
+    state = _random_state(params, rng, 4)
+    inp = _inputs(rng, 4, params.model.p_s)
+    np.testing.assert_array_equal(
+        step(back, state, **inp, t_s=0.0)[1], step(params, state, **inp, t_s=0.0)[1]
+    )
+    # a replaced gain is what the kernel uses
+    g = dataclasses.replace(params.gains, K_b=params.gains.K_b * 1.5)
+    other = dataclasses.replace(params, gains=g)
+    assert not np.array_equal(
+        step(other, state, **inp, t_s=0.0)[2].v, step(params, state, **inp, t_s=0.0)[2].v
+    )
