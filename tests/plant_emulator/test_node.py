@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import can
@@ -13,6 +15,7 @@ from hil.can.database import load_bus
 from hil.can.membus import MemoryNetwork
 from hil.config import load_rig
 from hil.nodeconfig import NodeConfig, with_changes
+from hil.runtime.loop import close_all
 from hil.scenario import LegScenario, Scenario, load_scenario
 from hil.session import memory_buses
 from plant_emulator.hydraulics import P1, P2, XV, YDOT, Y
@@ -23,10 +26,16 @@ RIG = load_rig()
 CFG = with_changes(NodeConfig(), loop={"mode": "lockstep"})
 
 
-def _node(scenario: Scenario) -> tuple[EmulatorNode, dict[str, can.BusABC]]:
+@contextmanager
+def _node(scenario: Scenario) -> Iterator[tuple[EmulatorNode, dict[str, can.BusABC]]]:
+    """An emulator on in-process buses and the controller's side of them (shut down after)."""
     net = MemoryNetwork()
-    node = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
-    return node, memory_buses(net, "controller")
+    buses = memory_buses(net, "emulator")
+    peer = memory_buses(net, "controller")
+    try:
+        yield EmulatorNode(RIG, CFG, scenario, buses), peer
+    finally:
+        close_all([*buses.values(), *peer.values()])
 
 
 def test_load_forces_are_each_legs_sinusoid() -> None:
@@ -37,29 +46,29 @@ def test_load_forces_are_each_legs_sinusoid() -> None:
         Sinusoid(0.0, 0.0, offset=321.5),
     ]
     legs = tuple(LegScenario(Sinusoid(0.0, 0.0), f, f) for f in loads)
-    node, _ = _node(Scenario("loads", 10.0, legs))
-    for t_s in np.linspace(-1.0, 40.0, 997).tolist():
-        want = [float(f.value(t_s)) for f in loads]
-        np.testing.assert_allclose(node.load_forces(t_s), want, rtol=1e-15, atol=1e-12)
+    with _node(Scenario("loads", 10.0, legs)) as (node, _):
+        for t_s in np.linspace(-1.0, 40.0, 997).tolist():
+            want = [float(f.value(t_s)) for f in loads]
+            np.testing.assert_allclose(node.load_forces(t_s), want, rtol=1e-15, atol=1e-12)
 
 
 def test_frames_carry_the_state_saturated_at_the_signal_ranges() -> None:
-    node, peer = _node(load_scenario("paper", RIG.n_legs, 1.0))
-    lim = RIG.valve.spool_limit
-    x = node.plant.x
-    x[:, Y] = [0.5, -9.0, 9.0, -1.25]  # m; the sensor's range is +/-8 m
-    x[:, YDOT] = [0.1, -4.0, 4.0, 0.0]  # m/s; +/-3.2 m/s
-    x[:, P1] = [1e6, 2e6, 3e6, 4e6]
-    x[:, P2] = [5e6, 6e6, 7e6, 8e6]
-    x[:, XV] = [0.5 * lim, -lim, lim, -0.25 * lim]
-    node.cycle(0, 0)
-    got: dict[str, Any] = {}
-    for role in ("valves", "sensors"):
-        db = load_bus(role)
-        bus = peer[role]
-        while (msg := bus.recv(0.0)) is not None:
-            m = db.get_message_by_frame_id(msg.arbitration_id)
-            got[m.name] = m.decode(bytes(msg.data), decode_choices=False)
+    with _node(load_scenario("paper", RIG.n_legs, 1.0)) as (node, peer):
+        lim = RIG.valve.spool_limit
+        x = node.plant.x
+        x[:, Y] = [0.5, -9.0, 9.0, -1.25]  # m; the sensor's range is +/-8 m
+        x[:, YDOT] = [0.1, -4.0, 4.0, 0.0]  # m/s; +/-3.2 m/s
+        x[:, P1] = [1e6, 2e6, 3e6, 4e6]
+        x[:, P2] = [5e6, 6e6, 7e6, 8e6]
+        x[:, XV] = [0.5 * lim, -lim, lim, -0.25 * lim]
+        node.cycle(0, 0)
+        got: dict[str, Any] = {}
+        for role in ("valves", "sensors"):
+            db = load_bus(role)
+            bus = peer[role]
+            while (msg := bus.recv(0.0)) is not None:
+                m = db.get_message_by_frame_id(msg.arbitration_id)
+                got[m.name] = m.decode(bytes(msg.data), decode_choices=False)
     for i in range(RIG.n_legs):
         pos, pres, status = got[f"POS_{i + 1}"], got[f"PRES_{i + 1}"], got[f"VALVE_STATUS_{i + 1}"]
         assert pos["Position"] == np.clip(x[i, Y], -8.0, 8.0)
