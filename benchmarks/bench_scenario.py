@@ -3,11 +3,14 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_scenario.py [--duration S] [--no-log] [--out DIR]
+        [--writer {process,thread}]
 
 Exactly ``hil run --bus virtual --duration 40 --out DIR`` without the CLI: both nodes in this
 process (`hil.session.run_embedded`, lockstep, in-process buses), four legs, both MCAP logs
-(`hil.session.open_log`). Wall time from the start of the loop to the last log closed (file
-finished), and to the end of the loop.
+(`hil.session.open_log`, whose writers serialise in a child process each; ``--writer thread``
+makes them serialise in their thread instead, as before). Wall time from the start of the
+loop to the last log closed (file finished), and to the end of the loop; the logs' dropped
+items (must be 0).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import argparse
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from _common import machine
 
@@ -26,13 +30,34 @@ from hil.scenario import load_scenario
 from hil.session import open_log, run_embedded
 
 
+def _thread_writers() -> None:
+    """Make `open_log`'s writers serialise in their thread (``process=False``)."""
+    import hil.logs.writer as lw
+
+    base = lw.LogWriter
+
+    class ThreadWriter(base):  # type: ignore[valid-type, misc]
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **{**kwargs, "process": False})
+
+    lw.LogWriter = ThreadWriter  # type: ignore[misc]
+
+
 def main() -> None:
     """Run the scenario once and print wall time, simulated time and their ratio."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--duration", type=float, default=40.0, help="simulated seconds")
     ap.add_argument("--no-log", action="store_true", help="logging off")
     ap.add_argument("--out", default=None, help="folder for the logs (default: a tmp dir)")
+    ap.add_argument(
+        "--writer",
+        choices=("process", "thread"),
+        default="process",
+        help="where the logs serialise: a child process each (hil run) or the writer thread",
+    )
     args = ap.parse_args()
+    if args.writer == "thread":
+        _thread_writers()
     out = Path(args.out or tempfile.mkdtemp(prefix="bench_scenario_"))
     cfg = with_changes(
         NodeConfig(),
@@ -71,7 +96,8 @@ def main() -> None:
     print(f"  wall to end of loop   {t_loop:6.2f} s  ({sim / t_loop:5.2f}x real time)")
     print(f"  wall to logs closed   {wall:6.2f} s  ({sim / wall:5.2f}x real time)")
     if not args.no_log:
-        print(f"  logs: {size / 1e6:.1f} MB in {out}")
+        dropped = {name: getattr(log, "dropped", 0) for name, log in logs.items()}
+        print(f"  logs ({args.writer} writers): {size / 1e6:.1f} MB in {out}, dropped {dropped}")
 
 
 if __name__ == "__main__":
