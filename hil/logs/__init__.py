@@ -6,6 +6,9 @@ Modules (one concept each):
 - `hil.logs.frames`   raw frames <-> ``hil.CanFrame`` JSON records
 - `hil.logs.writer`   `LogWriter` (non-blocking, background thread) and signal handlers
 - `hil.logs.sink`     the writer thread's half: queue items to MCAP records
+- `hil.logs.chunks`   `ChunkedWriter`, the MCAP file writer under the sink (cheap per message)
+- `hil.logs.fastdecode` ``/decoded/*`` records compiled per DBC message (no cantools per frame)
+- `hil.logs.logproc`  the sink in a child process (``LogWriter(process=True)``)
 - `hil.logs.canio`    python-can ``.mcap`` plugin (`MCAPWriter`, `MCAPReader`)
 - `hil.logs.reader`   `LogFile` for review; bad files -> `LogFileError`
 - `hil.logs.recover`  rebuild a readable file from a truncated one
