@@ -226,8 +226,14 @@ def _shared_realtime(emu: EmulatorNode, ctl: ControllerNode, period_ns: int) -> 
     both keeps the period. The Ratekeeper's cycle time covers both nodes; the controller's own
     share is timed separately (``controller_cycle_us``). Separate processes (``hil run --bus
     vcan0``) each keep their own loop.
+
+    Missed deadlines are caught up, not skipped: the emulated rig shares this loop, so a stall
+    of the process also stalls its sensors, and skipping would leave out their frames for the
+    stalled periods; the controller would then see a sensor timeout no rig produced (its
+    debounce needs 3 frames, where two processes find the queued ones). Overruns are still
+    counted and budgeted by the safety supervisor.
     """
-    rk = Ratekeeper(period_ns, MonotonicClock())
+    rk = Ratekeeper(period_ns, MonotonicClock(), catch_up=True)
     ctl_cycle = TimingStats()
     gc_was_enabled = gc.isenabled()
     gc.disable()  # no collector pass in the loop (the heap is frozen by the caller)

@@ -188,3 +188,31 @@ def test_real_time_in_one_process_serves_both_nodes_and_reports_its_timing() -> 
     for key in ("cycle_us", "lateness_us", "controller_cycle_us"):
         assert loop[key]["count"] > 0 and loop[key]["p99_us"] >= loop[key]["p50_us"] > 0
     assert result["controller"]["law_calls"] > 0
+
+
+def test_real_time_in_one_process_serves_every_deadline_after_a_stall(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A stall of both nodes (8 ms: four periods) is caught up, not skipped.
+
+    The emulated rig shares the loop, so a skipped deadline would also skip its sensor
+    frames, and the controller would see a sensor timeout that no real rig produced.
+    """
+    import time
+
+    stalled: list[int] = []
+    cycle = EmulatorNode.cycle
+
+    def slow_cycle(self: EmulatorNode, step: int, t_ns: int) -> None:
+        if step == 60 and not stalled:
+            stalled.append(step)
+            time.sleep(0.008)
+        cycle(self, step, t_ns)
+
+    monkeypatch.setattr(EmulatorNode, "cycle", slow_cycle)
+    cfg = with_changes(NodeConfig(), scenario={"duration": 0.3})
+    result = run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.3))
+    ctl, loop = result["controller"], result["controller"]["loop"]
+    assert stalled == [60]
+    assert loop["overruns"] >= 1 and loop["skipped_deadlines"] == 0
+    assert (ctl["mode"], ctl["fault"]) == ("SAFE", "NONE")
