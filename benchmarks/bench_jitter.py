@@ -4,11 +4,11 @@ Usage::
 
     .venv/bin/python benchmarks/bench_jitter.py [--duration S] [--threads] [--log] [--freeze-gc]
 
-Default (one loop): one `Ratekeeper` (absolute deadlines on the monotonic clock, 500 Hz)
-serves both nodes at every deadline, emulator then controller, so no second Python thread
-competes for the GIL (as with the controller alone in its own process). ``--threads``: what
-``hil run --bus virtual --mode realtime`` runs (`hil.session.run_embedded`), each node in its
-own thread on its own Ratekeeper. Paper scenario, in-process buses, logging off unless
+Default (one loop): what ``hil run --mode realtime`` runs without vcan
+(`hil.session.serve_both`): one `Ratekeeper` (absolute deadlines on the monotonic clock, 500 Hz,
+missed deadlines caught up) serves both nodes at every deadline, emulator then controller.
+``--threads``: the former shape, for comparison: each node in its own thread on its own
+Ratekeeper. Paper scenario, in-process buses, logging off unless
 ``--log``. Lateness is wake-up time minus deadline of every controller cycle; an
 overrun is a cycle that ended after the next deadline. Non-RT kernel, no SCHED_FIFO.
 """
@@ -30,11 +30,12 @@ from hil.can.membus import MemoryNetwork
 from hil.config import load_rig
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.clock import MonotonicClock
-from hil.runtime.loop import close_all, drain, run_realtime
+from hil.runtime.loop import close_all, run_realtime
 from hil.runtime.ratekeeper import Ratekeeper
 from hil.runtime.recorder import Recorder
+from hil.runtime.stats import TimingStats
 from hil.scenario import load_scenario
-from hil.session import design, memory_buses, open_log
+from hil.session import design, memory_buses, open_log, serve_both
 from plant_emulator.node import EmulatorNode
 
 EDGES_US = (0, 50, 100, 200, 500, 1000, 2000, 5000, 10**9)
@@ -61,19 +62,10 @@ def _report(name: str, rk: Ratekeeper) -> None:
 
 
 def _one_loop(emu: EmulatorNode, ctl: ControllerNode, period_ns: int) -> Ratekeeper:
-    """Both nodes on one Ratekeeper: at each deadline the emulator's cycle, then the
-    controller's (each drains its buses first, as `run_realtime` does)."""
-    rk = Ratekeeper(period_ns, MonotonicClock())
-    t0 = rk.start()
-    while not ctl.finished():
-        deadline = rk.wait()
-        t_ns = deadline - t0
-        step = round(t_ns / period_ns)
-        drain(emu, t_ns)
-        emu.cycle(step, t_ns)
-        ctl.note_overruns(rk.overruns)
-        drain(ctl, t_ns)
-        ctl.cycle(step, t_ns)
+    """Both nodes on one Ratekeeper exactly as `hil run --mode realtime` runs them
+    (`hil.session.serve_both`, missed deadlines caught up)."""
+    rk = Ratekeeper(period_ns, MonotonicClock(), catch_up=True)
+    serve_both(emu, ctl, period_ns, rk, TimingStats())
     return rk
 
 
@@ -81,7 +73,7 @@ def main() -> None:
     """Run both nodes in real time for ``--duration`` s and print the loops' timing."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--duration", type=float, default=60.0, help="seconds of real time")
-    ap.add_argument("--threads", action="store_true", help="one thread per node (hil run)")
+    ap.add_argument("--threads", action="store_true", help="one thread per node (former shape)")
     ap.add_argument("--log", action="store_true", help="MCAP logging on (both nodes)")
     ap.add_argument("--freeze-gc", action="store_true", help="gc.freeze() and disable first")
     args = ap.parse_args()

@@ -238,15 +238,20 @@ def _shared_realtime(emu: EmulatorNode, ctl: ControllerNode, period_ns: int) -> 
     gc_was_enabled = gc.isenabled()
     gc.disable()  # no collector pass in the loop (the heap is frozen by the caller)
     try:
-        return _serve_both(emu, ctl, period_ns, rk, ctl_cycle)
+        return serve_both(emu, ctl, period_ns, rk, ctl_cycle)
     finally:
         if gc_was_enabled:
             gc.enable()
 
 
-def _serve_both(
+def serve_both(
     emu: EmulatorNode, ctl: ControllerNode, period_ns: int, rk: Ratekeeper, ctl_cycle: TimingStats
 ) -> dict[str, Any]:
+    """The loop of `_shared_realtime` on ``rk`` until the controller is finished.
+
+    Each deadline: the emulator drains its buses and cycles, then the controller (its cycle,
+    frames in included, timed into ``ctl_cycle``). Returns the loop's figures.
+    """
     t0 = rk.start()
     while not ctl.finished():
         deadline = rk.wait()
