@@ -3,7 +3,8 @@
 Deadlines are ``t0 + k * period``: they never drift with the loop's own run time. A cycle that
 finishes after its next deadline is an *overrun*. Missed deadlines are either skipped (the
 schedule jumps to the next future deadline, default: a late controller should not burst) or
-caught up (every deadline is served, back to back).
+caught up (every deadline is served, back to back, while the loop is less than
+``max_behind`` periods behind).
 """
 
 from __future__ import annotations
@@ -23,14 +24,23 @@ class Ratekeeper:
         Time source (`MonotonicClock` for real time, `ManualClock` in tests).
     catch_up : bool
         If True, serve every missed deadline; if False, skip to the next future one.
+    max_behind : int
+        With ``catch_up``: when the loop is more than this many periods behind, it skips to
+        the next future deadline after all (counted in `skipped`), so a loop that cannot keep
+        up does not fall further and further behind real time.
     """
 
-    def __init__(self, period_ns: int, clock: Clock, *, catch_up: bool = False) -> None:
+    def __init__(
+        self, period_ns: int, clock: Clock, *, catch_up: bool = False, max_behind: int = 10
+    ) -> None:
         if period_ns <= 0:
             raise ValueError(f"period_ns must be > 0, got {period_ns}")
+        if max_behind < 1:
+            raise ValueError(f"max_behind must be >= 1, got {max_behind}")
         self.period_ns = period_ns
         self.clock = clock
         self.catch_up = catch_up
+        self.max_behind = max_behind
         self.next_ns = clock.now_ns() + period_ns
         self.frame = 0
         self.overruns = 0
@@ -57,8 +67,9 @@ class Ratekeeper:
             self.cycle.record(now - self._cycle_start_ns)
         if now > self.next_ns:
             self.overruns += 1
-            if not self.catch_up:
-                missed = (now - self.next_ns) // self.period_ns + 1
+            behind = (now - self.next_ns) // self.period_ns
+            if not self.catch_up or behind >= self.max_behind:
+                missed = behind + 1
                 self.skipped += missed
                 self.next_ns += missed * self.period_ns
         deadline = self.next_ns

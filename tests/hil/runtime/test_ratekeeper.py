@@ -51,3 +51,19 @@ def test_overrun_catch_up_serves_every_deadline() -> None:
 def test_bad_period() -> None:
     with pytest.raises(ValueError, match="period_ns"):
         Ratekeeper(0, ManualClock())
+
+
+def test_catch_up_gives_up_beyond_max_behind() -> None:
+    clock = ManualClock(0)
+    rk = Ratekeeper(PERIOD, clock, catch_up=True, max_behind=3)
+    rk.start()
+    rk.wait()
+    clock.advance(2 * PERIOD + 10)  # 2 periods behind: caught up
+    assert [rk.wait(), rk.wait()] == [2 * PERIOD, 3 * PERIOD]
+    assert rk.skipped == 0
+    clock.advance(10 * PERIOD)  # far behind: back on the next future deadline
+    t = rk.wait()
+    assert t > clock.now_ns() - PERIOD and t % PERIOD == 0
+    assert rk.skipped >= 8
+    with pytest.raises(ValueError, match="max_behind"):
+        Ratekeeper(PERIOD, clock, catch_up=True, max_behind=0)
