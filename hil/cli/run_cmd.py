@@ -19,9 +19,9 @@ from typing import Any
 from hil.cli.node_args import add_node_options, host_has_vcan, node_config, out_dir
 from hil.errors import NodeError
 from hil.nodeconfig import NodeConfig
-from hil.runtime.recorder import Recorder
+from hil.runtime.recorder import NullRecorder, Recorder
 from hil.runtime.supervisor import Supervisor
-from hil.session import load_inputs, open_log, run_embedded
+from hil.session import apply_and_report, load_inputs, open_log, run_embedded
 from plant_emulator.faults import FaultPlan
 
 
@@ -110,6 +110,9 @@ def _run(args: argparse.Namespace) -> int:
                     logs[name] = open_log(
                         cfg, name, out, cfg.rig or None, {"mode": cfg.loop.mode, "embedded": "true"}
                     )
+            realtime: list[dict[str, Any]] = []
+            if cfg.loop.mode == "realtime":  # [realtime] applies to this process, as to a node's
+                realtime = apply_and_report(cfg, logs.get("controller", NullRecorder()))
             result = run_embedded(
                 cfg,
                 rig,
@@ -118,6 +121,8 @@ def _run(args: argparse.Namespace) -> int:
                 faults,
                 progress=_progress if sys.stderr.isatty() else None,
             )
+            if realtime:
+                result["realtime"] = realtime
         finally:
             for log in logs.values():
                 close = getattr(log, "close", None)
@@ -205,6 +210,9 @@ def render(s: dict[str, Any], out: Path) -> str:
             f"controller loop: lockstep, {loop.get('steps', 0)} steps, peer timeouts "
             f"{loop.get('peer_timeouts', 0)}"
         )
+    if s.get("realtime"):
+        done = "; ".join(f"{r['setting']}: {r['detail']}" for r in s["realtime"])
+        lines.append(f"real-time settings: {done}")
     logs = "" if s.get("logged") is False else f", {out}/controller.mcap, {out}/emulator.mcap"
     lines.append(f"files: {out}/summary.json{logs}")
     return "\n".join(lines)

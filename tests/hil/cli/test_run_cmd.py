@@ -61,3 +61,28 @@ def test_bad_arguments_give_one_line(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:"), err
     assert needle in err[0]
+
+
+def test_run_in_real_time_applies_the_realtime_section(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``[realtime]`` acts on the one process of an embedded real-time run, and is reported."""
+    from hil.runtime.realtime import RealtimeReport, RealtimeSettings
+
+    asked: list[RealtimeSettings] = []
+
+    def fake_apply(settings: RealtimeSettings) -> list[RealtimeReport]:  # not on pytest itself
+        asked.append(settings)
+        return [RealtimeReport(f"SCHED_FIFO priority {settings.fifo_priority}", False, "EPERM")]
+
+    monkeypatch.setattr("hil.session.apply_realtime", fake_apply)
+    cfg = tmp_path / "rt.toml"
+    cfg.write_text("[realtime]\nfifo_priority = 42\nfreeze_gc = false\n")
+    argv = ["run", "--mode", "realtime", "--bus", "virtual", "--config", str(cfg)]
+    assert main([*argv, "--duration", "0.1", "--no-log", "--out", str(tmp_path)]) == 0
+    assert [s.fifo_priority for s in asked] == [42]
+    out = capsys.readouterr().out
+    assert "real-time settings: SCHED_FIFO priority 42: EPERM" in out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["realtime"][0]["applied"] is False
+    assert summary["controller"]["loop"]["mode"] == "realtime"
