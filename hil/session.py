@@ -12,7 +12,7 @@ import json
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -121,9 +121,19 @@ def realtime_settings(cfg: NodeConfig) -> RealtimeSettings:
 
 
 def open_log(
-    cfg: NodeConfig, node_name: str, out: Path | None, rig_path: str | None, meta: Mapping[str, str]
+    cfg: NodeConfig,
+    node_name: str,
+    out: Path | None,
+    rig_path: str | None,
+    meta: Mapping[str, str],
+    *,
+    pumped: bool = False,
 ) -> Recorder:
-    """Start the node's MCAP log (or a `NullRecorder` when logging is off)."""
+    """Start the node's MCAP log (or a `NullRecorder` when logging is off).
+
+    ``pumped``: the loop forwards the log to its writer process itself (`LogWriter.pump`, as
+    `serve_both` does), instead of a thread.
+    """
     if not cfg.log.enabled:
         return NullRecorder()
     from hil.logs.writer import LogWriter
@@ -131,7 +141,7 @@ def open_log(
     folder = out if out is not None else Path(cfg.log.dir)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{node_name}.mcap"
-    writer = LogWriter(path, process=True)  # serialised off the loop's GIL
+    writer = LogWriter(path, process=True, pumped=pumped)  # serialised off the loop's GIL
     writer.add_metadata(
         "run", {"node": node_name, "version": __version__, "command": " ".join(sys.argv), **meta}
     )
@@ -210,14 +220,17 @@ def run_embedded(
         if cfg.loop.mode == "lockstep":
             loop = _alternate(emu, ctl, cfg.loop.period_ns, progress)
         else:
-            loop = _shared_realtime(emu, ctl, cfg.loop.period_ns)
+            pumps = [p for r in recs.values() if callable(p := getattr(r, "pump", None))]
+            loop = _shared_realtime(emu, ctl, cfg.loop.period_ns, pumps)
     finally:
         gc.unfreeze()
         close_all([*emu_buses.values(), *ctl_buses.values()])
     return {"controller": {**ctl.summary(), "loop": loop}, "emulator": emu.summary()}
 
 
-def _shared_realtime(emu: EmulatorNode, ctl: ControllerNode, period_ns: int) -> dict[str, Any]:
+def _shared_realtime(
+    emu: EmulatorNode, ctl: ControllerNode, period_ns: int, idle: Sequence[Callable[[], None]] = ()
+) -> dict[str, Any]:
     """Both nodes in real time in one thread: each deadline, the emulator's cycle, then the
     controller's read -> update -> write.
 
@@ -238,19 +251,26 @@ def _shared_realtime(emu: EmulatorNode, ctl: ControllerNode, period_ns: int) -> 
     gc_was_enabled = gc.isenabled()
     gc.disable()  # no collector pass in the loop (the heap is frozen by the caller)
     try:
-        return serve_both(emu, ctl, period_ns, rk, ctl_cycle)
+        return serve_both(emu, ctl, period_ns, rk, ctl_cycle, idle)
     finally:
         if gc_was_enabled:
             gc.enable()
 
 
 def serve_both(
-    emu: EmulatorNode, ctl: ControllerNode, period_ns: int, rk: Ratekeeper, ctl_cycle: TimingStats
+    emu: EmulatorNode,
+    ctl: ControllerNode,
+    period_ns: int,
+    rk: Ratekeeper,
+    ctl_cycle: TimingStats,
+    idle: Sequence[Callable[[], None]] = (),
 ) -> dict[str, Any]:
     """The loop of `_shared_realtime` on ``rk`` until the controller is finished.
 
     Each deadline: the emulator drains its buses and cycles, then the controller (its cycle,
-    frames in included, timed into ``ctl_cycle``). Returns the loop's figures.
+    frames in included, timed into ``ctl_cycle``), then the ``idle`` calls (the logs'
+    `LogWriter.pump`: both nodes' outputs are out, the rest of the period is slack). Returns
+    the loop's figures.
     """
     t0 = rk.start()
     while not ctl.finished():
@@ -264,6 +284,8 @@ def serve_both(
         drain(ctl, t_ns)
         ctl.cycle(step, t_ns)
         ctl_cycle.record(time.perf_counter_ns() - start)
+        for call in idle:
+            call()
     return {
         "mode": "realtime",
         **loop_figures(rk),

@@ -108,7 +108,12 @@ def _run(args: argparse.Namespace) -> int:
             if cfg.log.enabled:
                 for name in ("emulator", "controller"):
                     logs[name] = open_log(
-                        cfg, name, out, cfg.rig or None, {"mode": cfg.loop.mode, "embedded": "true"}
+                        cfg,
+                        name,
+                        out,
+                        cfg.rig or None,
+                        {"mode": cfg.loop.mode, "embedded": "true"},
+                        pumped=cfg.loop.mode == "realtime",  # the shared loop forwards its logs
                     )
             realtime: list[dict[str, Any]] = []
             if cfg.loop.mode == "realtime":  # [realtime] applies to this process, as to a node's

@@ -102,6 +102,11 @@ class LogWriter(can.Listener):
         Serialise in a child process (`hil.logs.logproc`): the background thread then only
         pickles the queued items and pipes them over (~0.2 us per item instead of ~5 us per
         frame on the caller's GIL). Needs ``output`` to be a path.
+    pumped : bool
+        With ``process``: no forwarding thread while the log is open; the caller hands the
+        queue to the child with `pump` (a real-time loop does so after each cycle, in its own
+        slack, so no second thread takes the GIL at the loop's wake-up); `close` forwards the
+        rest.
 
     Notes
     -----
@@ -119,9 +124,12 @@ class LogWriter(can.Listener):
         chunk_size: int = 256 * 1024,
         channel_names: Mapping[str, str] | None = None,
         process: bool = False,
+        pumped: bool = False,
     ) -> None:
         if process and not isinstance(output, str | Path):
             raise LogFileError("LogWriter: process=True needs a file path, not a file object")
+        if pumped and not process:
+            raise LogFileError("LogWriter: pumped=True needs process=True")
         if max_queue < 1 or not flush_period_s > 0:
             raise LogFileError(
                 f"LogWriter: max_queue must be >= 1 and flush_period_s > 0, got {max_queue}, "
@@ -168,7 +176,9 @@ class LogWriter(can.Listener):
             self._mcap = ChunkedWriter(self._file, chunk_size=chunk_size)
             self._mcap.start(profile=PROFILE, library=LIBRARY)
             self._sink = Sink(self._mcap, events_id, self._decoded_ids)
-        self._thread.start()
+        self._pumped = pumped
+        if not pumped:
+            self._thread.start()
 
     @property
     def written(self) -> dict[str, int]:
@@ -410,6 +420,23 @@ class LogWriter(can.Listener):
         kind = name if name in _KINDS else EventKind.INFO
         self._put((EVENT, t_ns, int(lv), name, message, kind))
 
+    def pump(self) -> None:
+        """``pumped`` mode: send what is queued to the writer process (no-op otherwise).
+
+        Called from the loop's thread between cycles; never raises: a child that died is
+        reported by `close`, and what is logged meanwhile counts as dropped.
+        """
+        if not self._pumped or self._closed or self._failed is not None or not self._queue:
+            return
+        assert self._proc is not None
+        queue = self._queue
+        batch = [queue.popleft() for _ in range(min(len(queue), _SEND_BATCH))]
+        try:
+            self._proc.send(batch)
+        except Exception as err:  # the child died or the pipe broke
+            self._failed = err
+            self.dropped += len(batch)
+
     # ------------------------------------------------------------------ shutdown
     def close(self) -> None:
         """Drain the queue, finish the file (summary, indexes) and close it. Idempotent.
@@ -421,6 +448,8 @@ class LogWriter(can.Listener):
         """
         self._closed = True
         self._wake.set()
+        if self._pumped and self._thread.ident is None:
+            self._thread.start()  # forwards what is left and finishes the file
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join()
         if self._failed is not None:

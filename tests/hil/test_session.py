@@ -216,3 +216,20 @@ def test_real_time_in_one_process_serves_every_deadline_after_a_stall(
     assert stalled == [60]
     assert loop["overruns"] >= 1 and loop["skipped_deadlines"] == 0
     assert (ctl["mode"], ctl["fault"]) == ("SAFE", "NONE")
+
+
+def test_real_time_in_one_process_pumps_the_logs_after_each_cycle() -> None:
+    """A recorder with a ``pump`` (a pumped `LogWriter`) is forwarded by the loop itself."""
+
+    class Pumped(MemoryRecorder):
+        pumps = 0
+
+        def pump(self) -> None:
+            self.pumps += 1
+            assert self.frames  # called after cycles, with their frames queued
+
+    recs = {"controller": Pumped(), "emulator": Pumped()}
+    cfg = with_changes(NodeConfig(), scenario={"duration": 0.1})
+    result = run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.1), recs)
+    steps = result["controller"]["loop"]["steps"]
+    assert recs["controller"].pumps == recs["emulator"].pumps == steps

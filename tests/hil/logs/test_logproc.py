@@ -131,3 +131,33 @@ def test_drops_are_counted_and_reported_by_the_child(tmp_path: Path) -> None:
     drops = [r for t, _, r in rows if t == EVENTS_TOPIC and r["kind"] == "drop"]
     assert len(frames) == 2000 - w.dropped
     assert sum(int(r["message"].split()[1]) for r in drops) == w.dropped
+
+
+def test_pumped_writer_forwards_only_when_pumped_and_at_close(tmp_path: Path) -> None:
+    """``pumped=True``: no thread while open; `pump` sends the queue, `close` the rest."""
+    ref, path = tmp_path / "thread.mcap", tmp_path / "pumped.mcap"
+    with LogWriter(ref) as w:
+        _fill(w)
+    w = LogWriter(path, process=True, pumped=True)
+    assert w._thread.ident is None  # nothing runs beside the caller
+    _fill(w)
+    queued = len(w._queue)
+    w.pump()
+    assert len(w._queue) == 0 and queued > 300
+    w.log_event(600, "after the pump")  # stays queued until close
+    assert len(w._queue) == 1
+    w.close()
+    assert (w.errors, w.dropped) == (2, 0)
+    rows = [(t, ts, r) for t, ts, r in _rows(path) if t != EVENTS_TOPIC or r["kind"] != "fault"]
+    expected = [(t, ts, r) for t, ts, r in _rows(ref) if t != EVENTS_TOPIC or r["kind"] != "fault"]
+    assert [x for x in rows if x[1] != 600] == expected  # the same log as the thread's
+    assert [x[0] for x in rows if x[1] == 600] == [EVENTS_TOPIC]  # and what close forwarded
+
+
+def test_pumped_needs_a_process_and_pump_is_a_no_op_otherwise(tmp_path: Path) -> None:
+    with pytest.raises(LogFileError, match="pumped=True needs process=True"):
+        LogWriter(tmp_path / "x.mcap", pumped=True)
+    with LogWriter(tmp_path / "y.mcap") as w:  # thread mode: the thread forwards, pump waits
+        w.log_event(1, "x")
+        w.pump()
+    assert w.dropped == 0
