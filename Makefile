@@ -40,6 +40,7 @@ bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_emulator.py
 	$(PY) benchmarks/bench_scenario.py
 	$(PY) benchmarks/bench_mcap_write.py
+	$(PY) benchmarks/bench_host.py
 
 vcan: $(VENV)/.installed
 	bash scripts/run-vcan-tests.sh
