@@ -162,8 +162,12 @@ def run_node(
     node: ControllerNode | EmulatorNode,
     cfg: NodeConfig,
     stop: threading.Event,
+    idle: Sequence[Callable[[], None]] = (),
 ) -> dict[str, Any]:
-    """Run one node's loop in the config's timing mode; returns loop figures."""
+    """Run one node's loop in the config's timing mode; returns loop figures.
+
+    ``idle``: called after each real-time cycle (a pumped log's `LogWriter.pump`).
+    """
     period = cfg.loop.period_ns
     if cfg.loop.mode == "lockstep":
         stats = run_lockstep(
@@ -174,7 +178,7 @@ def run_node(
             stop=stop,
         )
         return {"mode": "lockstep", "steps": stats.steps, "peer_timeouts": stats.peer_timeouts}
-    rk = run_realtime(node, period, stop=stop)
+    rk = run_realtime(node, period, stop=stop, idle=idle)
     return {"mode": "realtime", **loop_figures(rk)}
 
 

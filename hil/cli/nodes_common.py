@@ -35,14 +35,16 @@ def serve(
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     out = Path(cfg.log.dir)
-    log = open_log(cfg, name, out, cfg.rig or None, meta)
+    # in real time the loop itself forwards the log to its writer process, in its slack
+    log = open_log(cfg, name, out, cfg.rig or None, meta, pumped=cfg.loop.mode == "realtime")
+    pump = getattr(log, "pump", None)
     rec = EventEcho(log)
     node: ControllerNode | EmulatorNode | None = None
     try:
         node = make(rig, rec)
         rt = apply_and_report(cfg, rec)
         print_ready(name)
-        loop = run_node(node, cfg, stop)
+        loop = run_node(node, cfg, stop, [pump] if callable(pump) else [])
         summary: dict[str, Any] = {
             **node.summary(),
             "loop": loop,

@@ -18,7 +18,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -141,11 +141,13 @@ def run_realtime(
     clock: Clock | None = None,
     stop: threading.Event | None = None,
     max_steps: int | None = None,
+    idle: Sequence[Callable[[], None]] = (),
 ) -> Ratekeeper:
     """Run ``node`` on absolute deadlines every ``period_ns``; returns the loop's `Ratekeeper`.
 
     The node's time is the scheduled deadline relative to the start, so a node sees the same
     ``t_ns`` sequence as in lockstep; lateness and cycle times are in the Ratekeeper's stats.
+    ``idle`` calls run after each cycle, in the period's slack (the log's `LogWriter.pump`).
     """
     rk = Ratekeeper(period_ns, clock or MonotonicClock())
     t0 = rk.start()  # the first deadline is t = 0
@@ -160,6 +162,8 @@ def run_realtime(
             note(rk.overruns)
         drain(node, t_ns)
         node.cycle(round(t_ns / period_ns), t_ns)
+        for call in idle:
+            call()
         step += 1
     return rk
 

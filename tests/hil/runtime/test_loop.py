@@ -74,8 +74,10 @@ def test_lockstep_steps_on_when_the_peer_is_gone() -> None:
 def test_realtime_uses_scheduled_times() -> None:
     node = Echo("loop3", 0x20, None, 4)
     clock = ManualClock(123)
-    rk = run_realtime(node, PERIOD, clock=clock)
+    idle: list[int] = []
+    rk = run_realtime(node, PERIOD, clock=clock, idle=[lambda: idle.append(len(node.cycles))])
     assert node.cycles == [k * PERIOD for k in range(4)]
+    assert idle == [1, 2, 3, 4]  # after each cycle
     assert rk.overruns == 0
     node.buses["b"].shutdown()
 
