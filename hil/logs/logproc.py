@@ -73,11 +73,15 @@ class WriterProcess:
             raise LogFileError(f"cannot start the log writer process: {err.strerror}") from err
         assert self._proc.stdin is not None
         self._stdin: IO[bytes] = self._proc.stdin
+        fd = self._stdin.fileno()
         with contextlib.suppress(OSError):  # the default size works, bursts block sooner
-            fcntl.fcntl(self._stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), _PIPE_SIZE)
+            fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), _PIPE_SIZE)
+        os.set_blocking(fd, False)  # `write_some` must never wait; `write` waits with select
+        self._fd = fd
 
-    def send(self, items: list[tuple[Any, ...]]) -> None:
-        """Send one batch (blocks while the pipe is full; raises OSError if the child died).
+    @staticmethod
+    def pack(items: list[tuple[Any, ...]]) -> bytes:
+        """One batch as it crosses the pipe (length prefix and pickle).
 
         An item that does not pickle is replaced by ``(BAD, item with the culprits None,
         why)``, which the child counts as an error, as it would an item it cannot write.
@@ -86,8 +90,30 @@ class WriterProcess:
             data = pickle.dumps(items, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:
             data = pickle.dumps([_picklable(it) for it in items], protocol=pickle.HIGHEST_PROTOCOL)
-        self._stdin.write(_LENGTH.pack(len(data)) + data)
-        self._stdin.flush()
+        return _LENGTH.pack(len(data)) + data
+
+    def send(self, items: list[tuple[Any, ...]]) -> None:
+        """Send one batch (blocks while the pipe is full; raises OSError if the child died)."""
+        self.write(self.pack(items))
+
+    def write(self, data: bytes) -> None:
+        """Write all of ``data``, waiting while the pipe is full (OSError if the child died)."""
+        view = memoryview(data)
+        while view:
+            n = self.write_some(view)
+            if n == 0:
+                select.select([], [self._fd], [], None)
+            view = view[n:]
+
+    def write_some(self, data: bytes | memoryview) -> int:
+        """Write what the pipe takes now, never waiting; returns the bytes written (maybe 0).
+
+        The caller writes the rest before anything else, so batches stay whole in the stream.
+        """
+        try:
+            return os.write(self._fd, data)
+        except BlockingIOError:
+            return 0
 
     def finish(self, stats: Mapping[str, str]) -> dict[str, Any]:
         """Send ``FINISH``, wait for the child and return its result line."""

@@ -67,6 +67,8 @@ _BATCH: Final = 16
 """Queue items written between two GIL hand-overs (some 0.1 ms of work)."""
 _SEND_BATCH: Final = 8192
 """Most queue items per batch sent to a writer process."""
+_PUMP_BATCH: Final = 2048
+"""Most queue items one `LogWriter.pump` sends (a real-time cycle queues some 35)."""
 _FORWARD_PERIOD_S: Final = 0.05
 """Time between two batches to a writer process while it keeps up: each batch takes the GIL
 from the loop once (a hand-over costs the loop a wake-up on a busy machine)."""
@@ -177,6 +179,8 @@ class LogWriter(can.Listener):
             self._mcap.start(profile=PROFILE, library=LIBRARY)
             self._sink = Sink(self._mcap, events_id, self._decoded_ids)
         self._pumped = pumped
+        self._pending = b""  # the unwritten tail of a batch `pump` could not write at once
+        self._pending_n = 0  # the items of that batch
         if not pumped:
             self._thread.start()
 
@@ -423,19 +427,36 @@ class LogWriter(can.Listener):
     def pump(self) -> None:
         """``pumped`` mode: send what is queued to the writer process (no-op otherwise).
 
-        Called from the loop's thread between cycles; never raises: a child that died is
-        reported by `close`, and what is logged meanwhile counts as dropped.
+        Called from the loop's thread between cycles. Never blocks: when the pipe has no room
+        for the batch (the child fell behind), the batch waits for the next call and the
+        queue absorbs the rest (dropping, and counting, at its bound). Never raises: a child
+        that died is reported by `close`, and what is logged meanwhile counts as dropped.
         """
-        if not self._pumped or self._closed or self._failed is not None or not self._queue:
+        if not self._pumped or self._closed or self._failed is not None:
             return
-        assert self._proc is not None
+        proc = self._proc
+        assert proc is not None
         queue = self._queue
-        batch = [queue.popleft() for _ in range(min(len(queue), _SEND_BATCH))]
+        unsent = 0  # items taken from the queue and not wholly in the pipe yet
         try:
-            self._proc.send(batch)
-        except Exception as err:  # the child died or the pipe broke
+            if self._pending:  # the tail of a batch the pipe had no room for last time
+                unsent = self._pending_n
+                self._pending = self._pending[proc.write_some(self._pending) :]
+                if self._pending:
+                    return  # still full: the queue absorbs (and counts drops at its bound)
+                unsent = 0
+            if queue:
+                batch = [queue.popleft() for _ in range(min(len(queue), _PUMP_BATCH))]
+                unsent = len(batch)
+                data = proc.pack(batch)
+                rest = data[proc.write_some(data) :]
+                if rest:
+                    self._pending, self._pending_n = rest, len(batch)
+                unsent = 0
+        except Exception as err:  # the child died or the pipe broke: those items are lost
             self._failed = err
-            self.dropped += len(batch)
+            self._pending = b""
+            self.dropped += unsent
 
     # ------------------------------------------------------------------ shutdown
     def close(self) -> None:
@@ -479,6 +500,9 @@ class LogWriter(can.Listener):
         queue = self._queue
         reported = 0
         try:
+            if self._pending:  # the tail of a pumped batch the pipe had no room for
+                proc.write(self._pending)
+                self._pending = b""
             while True:
                 if queue:
                     batch = [queue.popleft() for _ in range(min(len(queue), _SEND_BATCH))]

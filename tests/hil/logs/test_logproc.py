@@ -161,3 +161,33 @@ def test_pumped_needs_a_process_and_pump_is_a_no_op_otherwise(tmp_path: Path) ->
         w.log_event(1, "x")
         w.pump()
     assert w.dropped == 0
+
+
+def test_pump_never_blocks_on_a_full_pipe(tmp_path: Path) -> None:
+    """A child that stops reading: `pump` keeps its batch for later instead of blocking."""
+    path = tmp_path / "stalled.mcap"
+    w = LogWriter(path, process=True, pumped=True)
+    assert w._proc is not None
+    pid = w._proc._proc.pid
+    n = 0
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        for _ in range(5000):  # far more than the pipe holds
+            for _ in range(200):
+                w.log_frame("valves", n, 0x100, bytes([n % 256, 1, 2, 3]))
+                n += 1
+            t0 = time.monotonic()
+            w.pump()
+            assert time.monotonic() - t0 < 0.5  # returned at once
+            if w._pending:
+                break
+        assert w._pending  # the pipe filled up: the rest of the batch waits
+        w.log_frame("valves", n, 0x100, b"\x00\x01\x02\x03")
+        n += 1
+        w.pump()  # still no room: nothing taken from the queue
+        assert len(w._queue) == 1
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    w.close()
+    assert w.dropped == 0
+    assert w.written["/can/valves/frames"] == n
