@@ -177,11 +177,8 @@ def compile_law(params: ControllerParams) -> LawKernel:
             return dp / sqrt(sqrt(dp * dp + reg2))
         return sqrt(dp)
 
-    def heun(
-        yd: float, p1: float, p2: float, xv: float, FL: float, h: float
-    ) -> tuple[float, float, float]:
-        """`prediction.heun` at one leg: two evaluations of `linearization.rates` (eq. 6,
-        Sec. 4; ``ydot'``, ``p1'``, ``p2'``), written out."""
+    def rates(yd: float, p1: float, p2: float, xv: float, FL: float) -> tuple[float, float, float]:
+        """`linearization.rates` at one leg (eq. 6, Sec. 4): ``ydot'``, ``p1'``, ``p2'``."""
         if xv >= 0.0:
             q5 = k5 * xv * root(ps - p1)
             q6 = k6 * xv * root(p2 - p0)
@@ -189,20 +186,19 @@ def compile_law(params: ControllerParams) -> LawKernel:
             q5 = k5 * xv * root(p1 - p0)
             q6 = k6 * xv * root(ps - p2)
         li = Ci * (p1 - p2)
-        d0 = (A6 * p1 - A7 * p2 - kf * yd - FL) / M
-        d1 = (q5 - A6 * yd - li - Ce * (p1 - p0)) / l1
-        d2 = (A7 * yd + li - Ce * (p2 - p0) - q6) / l3
+        return (
+            (A6 * p1 - A7 * p2 - kf * yd - FL) / M,
+            (q5 - A6 * yd - li - Ce * (p1 - p0)) / l1,
+            (A7 * yd + li - Ce * (p2 - p0) - q6) / l3,
+        )
+
+    def heun(
+        yd: float, p1: float, p2: float, xv: float, FL: float, h: float
+    ) -> tuple[float, float, float]:
+        """`prediction.heun` at one leg: two evaluations of `rates`."""
+        d0, d1, d2 = rates(yd, p1, p2, xv, FL)
         y1, q1, q2 = yd + h * d0, p1 + h * d1, p2 + h * d2
-        if xv >= 0.0:
-            q5 = k5 * xv * root(ps - q1)
-            q6 = k6 * xv * root(q2 - p0)
-        else:
-            q5 = k5 * xv * root(q1 - p0)
-            q6 = k6 * xv * root(ps - q2)
-        li = Ci * (q1 - q2)
-        e0 = (A6 * q1 - A7 * q2 - kf * y1 - FL) / M
-        e1 = (q5 - A6 * y1 - li - Ce * (q1 - p0)) / l1
-        e2 = (A7 * y1 + li - Ce * (q2 - p0) - q6) / l3
+        e0, e1, e2 = rates(y1, q1, q2, xv, FL)
         hh = 0.5 * h
         return (d0 + e0) * hh + yd, (d1 + e1) * hh + p1, (d2 + e2) * hh + p2
 
