@@ -67,6 +67,16 @@ class Profile2Crc:
             tables.append(tuple(table))
         self._tables = tuple(tables)
 
+    @property
+    def constant(self) -> int:
+        """CRC of the all-zero payload (the affine part)."""
+        return self._const
+
+    @property
+    def tables(self) -> tuple[tuple[int, ...], ...]:
+        """Per payload byte 1..DLC-1: the CRC contribution of each of its 256 values."""
+        return self._tables
+
     def __call__(self, payload: bytes | bytearray) -> int:
         """CRC of ``payload`` (``length`` bytes; byte 0, the CRC itself, is ignored).
 

@@ -56,14 +56,6 @@ class MessageLayout:
     has_big_endian: bool
     crc: Profile2Crc | None
 
-    @property
-    def encode_table(self) -> tuple[tuple[str, float, float, float, float, int, int, bool], ...]:
-        """Per signal ``(name, minimum, maximum, offset, scale, mask, shift, big_endian)``."""
-        return tuple(
-            (s.name, s.minimum, s.maximum, s.offset, s.scale, s.mask, s.shift, s.big_endian)
-            for s in self.signals
-        )
-
 
 def signal_layout(signal: Signal, length: int) -> SignalLayout:
     """Layout of ``signal`` in a payload of ``length`` bytes."""

@@ -2,8 +2,9 @@
 
 The application passes physical values only; the `Packer` owns each message's alive counter
 (0..15, +1 per packed frame) and fills the AUTOSAR E2E profile 2 CRC. Values outside the DBC's
-[min, max] raise `EncodeError` (no silent clipping). Layouts and CRC tables are built once per
-message in the constructor, so a bad database fails at start-up, not in the control loop.
+[min, max] raise `EncodeError` (no silent clipping). Layouts, CRC tables and each message's
+compiled encoder (`hil.can.codegen`) are built once per message in the constructor, so a bad
+database fails at start-up, not in the control loop.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from collections.abc import Callable, Mapping
 import can
 from cantools.database.can import Database
 
+from hil.can.codegen import compile_encoder
 from hil.can.database import E2E_SIGNALS
 from hil.can.e2e import COUNTER_MODULO
 from hil.can.layout import MessageLayout, message_layout
@@ -20,30 +22,26 @@ from hil.errors import EncodeError
 
 
 class _Tx:
-    """Per-message encode state: the precomputed layout and the alive counter."""
+    """Per-message encode state: the layout, its compiled encoder and the alive counter."""
 
     __slots__ = (
         "counter",
         "crc",
+        "encode",
         "extended",
         "frame_id",
-        "has_big_endian",
         "layout",
-        "length",
         "n_signals",
-        "table",
     )
 
     def __init__(self, layout: MessageLayout) -> None:
         self.layout = layout
-        self.table = layout.encode_table
         self.n_signals = len(layout.signals)
-        self.length = layout.spec.length
         self.crc = layout.crc
-        self.has_big_endian = layout.has_big_endian
         self.frame_id = layout.spec.frame_id
         self.extended = layout.spec.is_extended
         self.counter = 0
+        self.encode = compile_encoder(layout)
 
 
 class Packer:
@@ -89,33 +87,19 @@ class Packer:
         tx = self._tx.get(name)
         if tx is None:
             raise EncodeError(f"unknown message {name!r}")
-        le = 0
-        be = 0
         try:
-            for sig, lo, hi, offset, scale, mask, shift, big in tx.table:
-                v = values[sig]
-                if not lo <= v <= hi:  # also false for NaN
-                    self._out_of_range(name, tx.layout, sig, v)
-                if big:
-                    be |= (round((v - offset) / scale) & mask) << shift
-                else:
-                    le |= (round((v - offset) / scale) & mask) << shift
+            data = tx.encode(values, tx.counter)
         except KeyError as err:
             raise EncodeError(f"message {name}: missing value for signal {err.args[0]}") from err
         except TypeError as err:
             raise EncodeError(f"message {name}: non-numeric value ({err})") from err
+        if data is None:
+            self._out_of_range(name, tx.layout, values)
         if len(values) != tx.n_signals:
             self._reject_extra(name, tx.layout, values)
-        crc = tx.crc
-        if crc is not None:
-            le |= tx.counter << 8
+        if tx.crc is not None:
             tx.counter = (tx.counter + 1) % COUNTER_MODULO
-        data = bytearray(le.to_bytes(tx.length, "little"))
-        if tx.has_big_endian:
-            data = bytearray((int.from_bytes(data, "big") | be).to_bytes(tx.length, "big"))
-        if crc is not None:
-            data[0] = crc(data)
-        return data
+        return data  # type: ignore[return-value]  # _out_of_range raised on None
 
     def pack(self, name: str, values: Mapping[str, float], t_ns: int) -> can.Message:
         """Frame of message ``name`` with physical ``values``, time-stamped ``t_ns``.
@@ -166,11 +150,13 @@ class Packer:
         return modify
 
     @staticmethod
-    def _out_of_range(name: str, layout: MessageLayout, signal: str, value: object) -> None:
-        s = next(s for s in layout.signals if s.name == signal)
+    def _out_of_range(name: str, layout: MessageLayout, values: Mapping[str, float]) -> None:
+        """Raise the EncodeError of the first signal outside its [minimum, maximum]."""
+        s = next(s for s in layout.signals if not s.minimum <= values[s.name] <= s.maximum)
+        value = values[s.name]
         unit = f" {s.unit}" if s.unit else ""
         raise EncodeError(
-            f"message {name}: signal {signal} = {value!r}{unit} is outside "
+            f"message {name}: signal {s.name} = {value!r}{unit} is outside "
             f"[{s.minimum:g}, {s.maximum:g}]{unit}"
         )
 

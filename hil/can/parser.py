@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 import can
 from cantools.database.can import Database
 
-from hil.can.e2e import COUNTER_MODULO, Profile2Crc
+from hil.can.codegen import CrcFn, DecodeFn, compile_crc, compile_decoder
+from hil.can.e2e import COUNTER_MODULO
 from hil.can.layout import MessageLayout, message_layout
 from hil.errors import DbcError
 
@@ -89,22 +90,9 @@ class MessageState:
 class _Rx:
     state: MessageState
     layout: MessageLayout
-    crc: Profile2Crc | None
+    crc: CrcFn | None  # compiled (`hil.can.codegen.compile_crc`)
     length: int
-    decode: tuple[tuple[str, int, int, int, bool, bool, float, bool, float, int, int], ...]
-
-
-def _scaling(scale: float) -> tuple[float, bool]:
-    """``(factor, divide)``: a scale 1/k with integer k decodes as ``raw / k``.
-
-    Dividing by an exact integer gives the correctly rounded decimal (200000 / 1e6 == 0.2,
-    where 200000 * 1e-6 == 0.19999999999999998).
-    """
-    if 0 < abs(scale) < 1:
-        k = 1.0 / scale
-        if abs(k - round(k)) < 1e-9 * abs(k):
-            return float(round(k)), True
-    return float(scale), False
+    decode: DecodeFn  # compiled (`hil.can.codegen.compile_decoder`)
 
 
 class Parser:
@@ -169,23 +157,9 @@ class Parser:
                 raise DbcError(f"message {name}: no GenMsgCycleTime and no explicit timeout")
             state = MessageState(name=name, timeout_ns=round(timeout_s * 1e9))
             self._states[name] = state
-            decode = tuple(
-                (
-                    s.name,
-                    s.shift,
-                    s.mask,
-                    1 << (s.length - 1),
-                    s.signed,
-                    s.big_endian,
-                    *_scaling(s.scale),
-                    s.offset,
-                    s.raw_min,
-                    s.raw_max,
-                )
-                for s in layout.signals
-            )
             key = self._key(message.frame_id, message.is_extended_frame)
-            self._by_id[key] = _Rx(state, layout, layout.crc, message.length, decode)
+            crc = None if layout.crc is None else compile_crc(layout.crc)
+            self._by_id[key] = _Rx(state, layout, crc, message.length, compile_decoder(layout))
         if timeouts_s:
             raise DbcError(f"timeouts_s names untracked message {sorted(timeouts_s)[0]!r}")
         #: Frames whose ID is not tracked (also remote and error frames).
@@ -265,16 +239,9 @@ class Parser:
                         return self._fail(st, FrameResult.COUNTER_REPEATED)
                     return self._fail(st, FrameResult.COUNTER_SKIPPED)
             st._counter = counter
-        le = int.from_bytes(data, "little")
-        be = int.from_bytes(data, "big") if rx.layout.has_big_endian else 0
-        out: dict[str, float] = {}
-        for sig, shift, mask, sign, signed, big, factor, divide, offset, lo, hi in rx.decode:
-            raw = ((be if big else le) >> shift) & mask
-            if signed and raw & sign:
-                raw -= sign << 1
-            if raw < lo or raw > hi:
-                return self._fail(st, FrameResult.OUT_OF_RANGE)
-            out[sig] = (raw / factor if divide else raw * factor) + offset
+        out = rx.decode(data)
+        if out is None:
+            return self._fail(st, FrameResult.OUT_OF_RANGE)
         st._values = out
         st.last_t_ns = t_ns
         st._fresh = True

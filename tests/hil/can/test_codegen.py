@@ -1,0 +1,134 @@
+"""The compiled codec functions are bit for bit their readable forms (hil.can.codegen)."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+from cantools.database.can import Database
+
+from hil.can.codegen import (
+    compile_crc,
+    compile_decoder,
+    compile_encoder,
+    decode_values,
+    encode_values,
+)
+from hil.can.e2e import reference_crc
+from hil.can.layout import MessageLayout, message_layout
+from hil.errors import DbcError
+
+
+def _layouts(*dbs: Database) -> list[MessageLayout]:
+    return [message_layout(db, m) for db in dbs for m in db.messages]
+
+
+def _random_values(rng: random.Random, lay: MessageLayout) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for s in lay.signals:
+        pick = rng.random()
+        if pick < 0.1:
+            v = s.minimum
+        elif pick < 0.2:
+            v = s.maximum
+        elif pick < 0.25:
+            v = rng.choice([math.nan, math.inf, -math.inf, s.maximum + s.scale, -0.0])
+        elif pick < 0.3:
+            v = rng.randint(math.ceil(s.minimum), math.floor(s.maximum))  # an int value
+        else:
+            v = rng.uniform(s.minimum, s.maximum)
+        out[s.name] = v
+    return out
+
+
+def _same(a: object, b: object) -> bool:
+    """Equal, and floats bit for bit (also the sign of zero)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, float) or isinstance(b, float):
+        return type(a) is type(b) and math.copysign(1, a) == math.copysign(1, b) and a == b  # type: ignore[arg-type]
+    return a == b
+
+
+def test_encoder_is_the_readable_form(valves_db, sensors_db, minimal_db) -> None:
+    rng = random.Random(7)
+    layouts = _layouts(valves_db, sensors_db, minimal_db)
+    assert any(lay.has_big_endian for lay in layouts)  # the Motorola path is exercised
+    n_none = 0
+    for lay in layouts:
+        fast = compile_encoder(lay)
+        for _ in range(400):
+            values = _random_values(rng, lay)
+            counter = rng.randrange(16)
+            want = encode_values(lay, values, counter)
+            got = fast(values, counter)
+            assert got == want, (lay.spec.name, values)
+            n_none += got is None
+    assert n_none > 0  # out-of-range values were tried
+
+
+def test_decoder_is_the_readable_form(valves_db, sensors_db, minimal_db) -> None:
+    rng = random.Random(11)
+    n_none = 0
+    for lay in _layouts(valves_db, sensors_db, minimal_db):
+        fast = compile_decoder(lay)
+        for _ in range(400):
+            data = bytes(rng.randrange(256) for _ in range(lay.spec.length))
+            want = decode_values(lay, data)
+            got = fast(bytearray(data) if rng.random() < 0.5 else data)
+            assert _same(got, want), (lay.spec.name, data.hex())
+            n_none += got is None
+        # in-range payloads as the packer makes them decode to dicts
+        values = {s.name: s.minimum for s in lay.signals}
+        payload = encode_values(lay, values, 0)
+        assert payload is not None
+        assert fast(payload) is not None
+    assert n_none > 0  # out-of-range raw values were tried
+
+
+def test_decoder_matches_cantools(valves_db, sensors_db, minimal_db) -> None:
+    rng = random.Random(3)
+    for db in (valves_db, sensors_db, minimal_db):
+        for m in db.messages:
+            lay = message_layout(db, m)
+            fast = compile_decoder(lay)
+            for _ in range(50):
+                values = _random_values(rng, lay)
+                values = {
+                    k: v if s.minimum <= v <= s.maximum else s.minimum
+                    for (k, v), s in zip(values.items(), lay.signals, strict=True)
+                }
+                payload = encode_values(lay, values, 0)
+                assert payload is not None
+                got = fast(payload)
+                ref = m.decode(bytes(payload), decode_choices=False)
+                assert got is not None
+                for s in lay.signals:
+                    assert got[s.name] == pytest.approx(ref[s.name], rel=1e-12, abs=1e-12)
+
+
+def test_crc_is_the_table_crc_and_cantools(valves_db, sensors_db) -> None:
+    rng = random.Random(5)
+    for lay in _layouts(valves_db, sensors_db):
+        if lay.crc is None:
+            continue
+        fast = compile_crc(lay.crc)
+        for _ in range(100):
+            data = bytes(rng.randrange(256) for _ in range(lay.spec.length))
+            assert fast(data) == lay.crc(data) == reference_crc(data, lay.crc.data_id)
+
+
+def test_non_finite_numbers_are_not_compiled(minimal_db) -> None:
+    lay = message_layout(minimal_db, minimal_db.get_message_by_name("CMD"))
+    sig = lay.signals[0]
+    bad = MessageLayout(
+        spec=lay.spec,
+        signals=(
+            type(sig)(**{**{f: getattr(sig, f) for f in sig.__slots__}, "maximum": math.inf}),
+        ),
+        has_big_endian=False,
+        crc=lay.crc,
+    )
+    with pytest.raises(DbcError, match="non-finite DBC number inf"):
+        compile_encoder(bad)
