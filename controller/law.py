@@ -35,8 +35,10 @@ the loop.
 
 Two implementations, equal bit for bit: `reference_step`, the steps above as array functions
 over the legs (the readable statement), and `step`, the same operations per leg in Python
-floats (`controller.law_kernel`, compiled with the `ControllerParams`), which the controller
-node runs every cycle: at four legs numpy's per-call overhead, not arithmetic, is the cost.
+floats (`controller.law_kernel`, compiled with the `ControllerParams`): at four legs numpy's
+per-call overhead, not arithmetic, is the cost. `step` is `step_rows` with arrays converted at
+the boundary; the controller node calls `step_rows` itself every cycle, with its measurements
+and the state kept as Python lists (`initial_rows`, `state_rows`, `state_from_rows`).
 Sums of products are taken left to right (`ordered_dot`), never by BLAS, so the result is also
 the same on every machine.
 """
@@ -60,7 +62,7 @@ from controller.design import (
     triple_integrator,
 )
 from controller.discrete import DiscreteServoDesign, discrete_servo_lqr, naive_discrete
-from controller.law_kernel import LawKernel, compile_law
+from controller.law_kernel import KernelOut, LawKernel, Rows, Values, compile_law, state_widths
 from controller.linearization import (
     LinearizationModel,
     coordinates,
@@ -276,6 +278,69 @@ def initial_state(n_legs: int, params: ControllerParams | None = None) -> Contro
     )
 
 
+def initial_rows(n_legs: int, params: ControllerParams) -> Rows:
+    """`initial_state` as the rows of `step_rows`: ``[*z_c, *w_buf, *u_hist, *spool]`` per leg.
+
+    Raises
+    ------
+    DesignError
+        ``n_legs`` is not an integer >= 1.
+    """
+    return state_rows(initial_state(n_legs, params))
+
+
+def state_rows(state: ControllerState) -> Rows:
+    """The state as rows ``[*z_c, *w_buf, *u_hist, *spool]``, one per leg (`step_rows`)."""
+    S = np.concatenate((state.z_c, state.w_buf, state.u_hist, state.spool), axis=1)
+    rows: Rows = S.tolist()
+    return rows
+
+
+def state_from_rows(params: ControllerParams, rows: Rows, k: int = 0) -> ControllerState:
+    """A `ControllerState` from the rows of `step_rows` (``k`` ticks taken).
+
+    One array for the whole state; the fields are views of its columns.
+    """
+    a, d, h, n_s = state_widths(params)
+    S = np.array(rows, dtype=float).reshape(len(rows), a + d + h + n_s)
+    b, c = a + d, a + d + h
+    return ControllerState(z_c=S[:, :a], w_buf=S[:, a:b], u_hist=S[:, b:c], spool=S[:, c:], k=k)
+
+
+def step_rows(
+    params: ControllerParams,
+    state: Rows,
+    y: Values,
+    ydot: Values,
+    p1: Values,
+    p2: Values,
+    y_ref: Values,
+    F_L_hat: Values,
+    dF_L_hat: Values,
+) -> KernelOut:
+    """One tick of the law for N legs on Python floats: what `step` is built on.
+
+    Parameters
+    ----------
+    params : ControllerParams
+    state : list of list of float
+        A row ``[*z_c, *w_buf, *u_hist, *spool]`` per leg (`initial_rows`, or the new state
+        of the previous tick); its widths are not checked here (`state_widths`).
+    y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat : sequence of float, one per leg
+        As for `step` (m, m/s, Pa, Pa, m, N, N/s).
+
+    Returns
+    -------
+    new_state : list of list of float
+        The rows of the new state (new lists: ``state`` is not modified).
+    out : list of list of float
+        A row ``[u, u_unsat, branch, e, v, y, ydot, z3]`` per leg
+        (`law_kernel.OUT_COLUMNS`): the saturated command (m) and the internals of
+        `Internals` (``z`` is ``(y, ydot, z3)``; ``z_c`` is the input state's).
+    """
+    return params.kernel(state, y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)
+
+
 def ordered_dot(X: FloatArray, w: FloatArray) -> FloatArray:
     """``X @ w`` for ``X`` (N, k) and ``w`` (k,), summed left to right; zeros for ``k = 0``.
 
@@ -324,16 +389,25 @@ def step(
     dF_L_hat: FloatArray,
     t_s: float,
 ) -> tuple[ControllerState, FloatArray, Internals]:
-    """One tick of the law for N legs, per leg in Python floats (`controller.law_kernel`).
+    """One tick of the law for N legs, per leg in Python floats (`step_rows`).
 
     Bit for bit `reference_step` (see there and the module docstring), ~5 times faster at
     four legs. Same parameters and returns.
+
+    Raises
+    ------
+    DesignError
+        The state's widths are not those of ``params`` (`initial_state`).
     """
-    rows, out = params.kernel(
-        state.z_c.tolist(),
-        state.w_buf.tolist(),
-        state.u_hist.tolist(),
-        state.spool.tolist(),
+    widths = tuple(int(f.shape[1]) for f in (state.z_c, state.w_buf, state.u_hist, state.spool))
+    if widths != state_widths(params):
+        raise DesignError(
+            f"step: state widths (z_c, w_buf, u_hist, spool) {widths}, the params need "
+            f"{state_widths(params)}"
+        )
+    rows, out = step_rows(
+        params,
+        state_rows(state),
         y.tolist(),
         ydot.tolist(),
         p1.tolist(),
@@ -343,13 +417,7 @@ def step(
         dF_L_hat.tolist(),
     )
     # one array each for the state and the internals; the fields are views of their columns
-    S = np.array(rows)
-    a = state.z_c.shape[1]
-    b = a + state.w_buf.shape[1]
-    c = b + state.u_hist.shape[1]
-    new = ControllerState(
-        z_c=S[:, :a], w_buf=S[:, a:b], u_hist=S[:, b:c], spool=S[:, c:], k=state.k + 1
-    )
+    new = state_from_rows(params, rows, state.k + 1)
     cols = np.array(out).T  # rows: law_kernel.OUT_COLUMNS
     u, u_unsat = cols[0], cols[1]
     internals = Internals(

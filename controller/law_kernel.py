@@ -15,8 +15,10 @@ products, whose BLAS kernels fuse multiply-adds depending on the machine). ``ste
 ``reference_step`` therefore agree bit for bit (tests/controller/test_law_kernel.py), and the
 law's output does not depend on the CPU numpy's BLAS was dispatched for.
 
-The kernel takes and returns nested lists (rows per leg, ``ndarray.tolist()`` layout);
-`law.step` converts at the boundary.
+The kernel takes and returns nested lists: the state as one row per leg,
+``[*z_c, *w_buf, *u_hist, *spool]`` (`state_widths`), in the layout it returns, so a caller
+that keeps the state as lists (the controller node, through `law.step_rows`) passes it from
+tick to tick without conversions; `law.step` converts its arrays at the boundary.
 """
 
 from __future__ import annotations
@@ -36,11 +38,12 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 
 Rows: TypeAlias = list[list[float]]
-Values: TypeAlias = list[float]
+Values: TypeAlias = Sequence[float]
+"""One float per leg."""
 KernelOut: TypeAlias = tuple[Rows, Rows]
 """``(state, out)``, a row per leg: ``state = [*z_c, *w_buf, *u_hist, *spool]`` of the new
-state and ``out = [u, u_unsat, branch, e, v, y, ydot, z3]`` (`OUT_COLUMNS`): the saturated
-command and the internals of `law.Internals`."""
+state (the layout of the kernel's ``state`` argument) and ``out = [u, u_unsat, branch, e, v,
+y, ydot, z3]`` (`OUT_COLUMNS`): the saturated command and the internals of `law.Internals`."""
 
 OUT_COLUMNS: Final = ("u", "u_unsat", "branch", "e", "v", "y", "ydot", "z3")
 """The columns of the kernel's ``out`` rows."""
@@ -48,10 +51,22 @@ OUT_COLUMNS: Final = ("u", "u_unsat", "branch", "e", "v", "y", "ydot", "z3")
 NO_SPOOL: Final[tuple[float, ...]] = ()
 
 LawKernel: TypeAlias = Callable[
-    [Rows, Rows, Rows, Rows, Values, Values, Values, Values, Values, Values, Values],
+    [Rows, Values, Values, Values, Values, Values, Values, Values],
     KernelOut,
 ]
-"""``kernel(z_c, w_buf, u_hist, spool, y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)``."""
+"""``kernel(state, y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)``, ``state`` a row
+``[*z_c, *w_buf, *u_hist, *spool]`` per leg (`state_widths`)."""
+
+
+def state_widths(params: ControllerParams) -> tuple[int, int, int, int]:
+    """Widths of ``z_c``, ``w_buf``, ``u_hist`` and ``spool`` in a state row of the kernel.
+
+    ``(l, d_K, max(d, 2), 2 or 0)``: the internal model's order, the delay states of the
+    gains, the command history and the spool estimate (`law.initial_state`'s shapes).
+    """
+    g = params.gains
+    n_s = 0 if g.spool is None else 2
+    return int(g.A_d.shape[0]), int(g.K_d.shape[0]), max(int(g.delay_samples), 2), n_s
 
 
 def dot_with(w: Iterable[float]) -> Callable[[Sequence[float]], float]:
@@ -148,10 +163,12 @@ def compile_law(params: ControllerParams) -> LawKernel:
     F0, F1, F2 = (float(k) for k in g.F)
     dot_Kc, dot_Kd = dot_with(g.K_c), dot_with(g.K_d)
     servo = servo_with(g.A_d, g.B_d, g.K_c, params.anti_windup)
-    n_d = g.K_d.shape[0]
+    ell, n_d, n_h, _ = state_widths(params)
     d = int(g.delay_samples)
-    n_h = max(d, 2)  # u_hist's width (`law.initial_state`)
     first = n_h - d  # u_hist[first:] are in flight
+    # where z_c, w_buf, u_hist and spool start in a state row
+    at_w, at_h = ell, ell + n_d
+    at_s = at_h + n_h
     Ts = float(g.Ts)
     half_Ts = 0.5 * Ts
     lim = float(params.u_limit_m)
@@ -206,10 +223,7 @@ def compile_law(params: ControllerParams) -> LawKernel:
         return -c if x < -c else (c if x > c else x)
 
     def kernel(
-        z_c: Rows,
-        w_buf: Rows,
-        u_hist: Rows,
-        spool: Rows,
+        state: Rows,
         y: Values,
         ydot: Values,
         p1: Values,
@@ -220,9 +234,10 @@ def compile_law(params: ControllerParams) -> LawKernel:
     ) -> KernelOut:
         state_rows: Rows = []
         out_rows: Rows = []
-        for yi, yd, pa, pb, yr, F, dF, zc, wb, uh, s0 in zip(
-            y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat, z_c, w_buf, u_hist, spool, strict=True
+        for yi, yd, pa, pb, yr, F, dF, s_row in zip(
+            y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat, state, strict=True
         ):
+            zc, wb, uh, s0 = s_row[:at_w], s_row[at_w:at_h], s_row[at_h:at_s], s_row[at_s:]
             if not load_comp:
                 F = dF = 0.0
             z3 = (A6 * pa - A7 * pb - kf * yd) / M

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import pickle
@@ -13,13 +14,18 @@ from controller.law import (
     ControllerParams,
     ControllerState,
     controller_params,
+    initial_rows,
     initial_state,
     ordered_dot,
     reference_step,
+    state_from_rows,
+    state_rows,
     step,
+    step_rows,
 )
-from controller.law_kernel import dot_with, servo_with
+from controller.law_kernel import OUT_COLUMNS, dot_with, servo_with, state_widths
 from hil.config import load_rig
+from hil.errors import DesignError
 
 RIG = load_rig()
 TWO = (math.pi / 4, math.pi)  # two internal-model frequencies
@@ -222,3 +228,41 @@ def test_params_pickle_and_replace_recompile_the_kernel() -> None:
     assert not np.array_equal(
         step(other, state, **inp, t_s=0.0)[2].v, step(params, state, **inp, t_s=0.0)[2].v
     )
+
+
+@pytest.mark.parametrize(
+    "name", ["discrete-1-spool", "discrete-3-spool", "naive-1", "two-frequencies"]
+)
+def test_step_rows_on_lists_is_step(name: str) -> None:
+    # the node's path: state and measurements as Python lists from tick to tick
+    params = _design(name)
+    rng = np.random.default_rng(5 + DESIGNS.index(name))
+    state = _random_state(params, rng, 4)
+    rows = state_rows(state)
+    assert [len(r) for r in rows] == [sum(state_widths(params))] * 4
+    for k in range(25):
+        inp = _inputs(rng, 4, params.model.p_s)
+        lists = {key: v.tolist() for key, v in inp.items()}
+        before = copy.deepcopy(rows)
+        new_rows, out = step_rows(params, rows, **lists)
+        assert rows == before  # the input rows are not modified
+        state, u, internals = step(params, state, **inp, t_s=0.002 * k)
+        assert new_rows == state_rows(state)
+        cols = {c: [row[j] for row in out] for j, c in enumerate(OUT_COLUMNS)}
+        assert cols["u"] == u.tolist() and cols["e"] == internals.e.tolist()
+        assert cols["v"] == internals.v.tolist() and cols["branch"] == internals.branch.tolist()
+        assert [row[5:8] for row in out] == internals.z.tolist()
+        rows = new_rows
+    back = state_from_rows(params, rows, k=state.k)
+    for f in ("z_c", "w_buf", "u_hist", "spool"):
+        _assert_same(getattr(back, f), getattr(state, f), f)
+    assert back.k == state.k == 28
+    assert initial_rows(2, params) == state_rows(initial_state(2, params))
+
+
+def test_step_rejects_a_state_of_other_widths() -> None:
+    params = _design("discrete-1-spool")
+    state = initial_state(4, _design("discrete-3-spool"))
+    inp = _inputs(np.random.default_rng(0), 4, params.model.p_s)
+    with pytest.raises(DesignError, match="state widths"):
+        step(params, state, **inp, t_s=0.0)
