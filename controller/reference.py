@@ -2,7 +2,10 @@
 
 ``y_r = 2 sin(pi/4 t)`` m for leg 1 and the load-force compensation model
 ``F_L = 6000 sin(pi/4 t)`` N. Both are `Sinusoid` instances: a frozen amplitude, angular
-frequency and phase, evaluated (with derivatives) at a time given as an argument.
+frequency and phase, evaluated (with derivatives) at a time given as an argument: on arrays
+(`Sinusoid.value`, `Sinusoid.derivative`) or, in the controller's cycle, on one float
+(`Sinusoid.value_at`, `Sinusoid.derivative_at`: the same operations with `math.sin`, without
+numpy's per-call overhead).
 """
 
 from __future__ import annotations
@@ -64,6 +67,23 @@ class Sinusoid:
             self.amplitude * w**order * np.sin(w * t + self.phase_rad + order * np.pi / 2)
         )
         return out
+
+    def value_at(self, t_s: float) -> float:
+        """`value` at one time ``t_s`` (s), as a Python float.
+
+        The same operations in the same order with `math.sin`, equal to ``float(value(t_s))``
+        (tests/controller/test_reference.py).
+        """
+        return self.amplitude * math.sin(self.omega_rad_s * t_s + self.phase_rad) + self.offset
+
+    def derivative_at(self, t_s: float, order: int = 1) -> float:
+        """`derivative` at one time ``t_s`` (s), as a Python float (see `value_at`)."""
+        if order < 0:
+            raise ConfigError(f"order: must be >= 0, got {order}")
+        if order == 0:
+            return self.value_at(t_s)
+        w = self.omega_rad_s
+        return self.amplitude * w**order * math.sin(w * t_s + self.phase_rad + order * math.pi / 2)
 
     def derivatives(self, t_s: ArrayLike, n: int = 3) -> FloatArray:
         """Value and the first ``n`` derivatives, stacked on a new last axis (shape (..., n+1))."""

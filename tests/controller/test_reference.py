@@ -36,3 +36,27 @@ def test_bad_sinusoid() -> None:
         Sinusoid(float("nan"), 1.0)
     with pytest.raises(ConfigError, match="order"):
         PAPER_REFERENCE.derivative(0.0, -1)
+
+
+SIGNALS = [
+    PAPER_REFERENCE,
+    PAPER_LOAD,
+    Sinusoid(amplitude=0.5, omega_rad_s=2 * math.pi * 0.1, phase_rad=0.4, offset=0.1),
+    Sinusoid(amplitude=-3.0, omega_rad_s=7.3, phase_rad=-1.2, offset=-2.5),
+    Sinusoid(amplitude=1.0, omega_rad_s=0.0, offset=0.25),
+]
+
+
+@pytest.mark.parametrize("s", SIGNALS)
+def test_scalar_evaluation_is_the_array_one_bit_for_bit(s: Sinusoid) -> None:
+    # the controller's cycle times (2 ms ticks since RUNNING) and arbitrary times
+    rng = np.random.default_rng(0)
+    t = np.concatenate([np.arange(0, 20_000) * 0.002, rng.uniform(-100.0, 1e4, 20_000)])
+    ts = t.tolist()
+    assert [s.value_at(x) for x in ts] == s.value(t).tolist()
+    assert [float(s.value(x)) for x in ts[::50]] == [s.value_at(x) for x in ts[::50]]
+    for order in range(4):
+        assert [s.derivative_at(x, order) for x in ts] == s.derivative(t, order).tolist()
+    assert type(s.value_at(1.0)) is float and type(s.derivative_at(1.0)) is float
+    with pytest.raises(ConfigError, match="order"):
+        s.derivative_at(0.0, -1)
