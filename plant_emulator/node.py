@@ -19,6 +19,7 @@ One cycle at step ``k`` (time ``t_k = k T``), the emulator's read -> update -> w
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -155,8 +156,11 @@ class EmulatorNode:
             pres.get_signal_by_name("P1"),
             pres.get_signal_by_name("P2"),
         ]
-        self.meas_lo = np.array([-np.inf if s.minimum is None else s.minimum for s in sigs])
-        self.meas_hi = np.array([np.inf if s.maximum is None else s.maximum for s in sigs])
+        #: (lows, highs) of (Position, Velocity, P1, P2): the sensors report within the DBC
+        self.meas_bounds = (
+            [-math.inf if s.minimum is None else float(s.minimum) for s in sigs],
+            [math.inf if s.maximum is None else float(s.maximum) for s in sigs],
+        )
         self.counters = EmulatorCounters()
         self.step_k = 0
         self.stopped = False
@@ -369,9 +373,14 @@ class EmulatorNode:
             pressed = self.faults.estop(t_ns)
             for bus in ("sensors", "valves"):
                 send(bus, "ESTOP", {"StopRequest": int(pressed)}, t_ns)
-        meas = np.clip(self.faults.measurements(t_ns, x[:, :4]), self.meas_lo, self.meas_hi)
-        for (pos, pres), (y, ydot, p1, p2) in zip(self.sensor_names, meas.tolist(), strict=True):
-            send("sensors", pos, {"Position": y, "Velocity": ydot, "Status": 0}, t_ns)
+        # each reading clipped to its signal's DBC range: np.clip(meas, lows, highs) leg
+        # by leg in floats (same values, NaN included, without numpy's per-call overhead)
+        (ylo, vlo, p1lo, p2lo), (yhi, vhi, p1hi, p2hi) = self.meas_bounds
+        meas = self.faults.measurements(t_ns, x[:, :4]).tolist()
+        for (pos, pres), (y, ydot, p1, p2) in zip(self.sensor_names, meas, strict=True):
+            position, velocity = min(max(y, ylo), yhi), min(max(ydot, vlo), vhi)
+            send("sensors", pos, {"Position": position, "Velocity": velocity, "Status": 0}, t_ns)
+            p1, p2 = min(max(p1, p1lo), p1hi), min(max(p2, p2lo), p2hi)
             send("sensors", pres, {"P1": p1, "P2": p2, "Status": 0}, t_ns)
 
     def summary(self) -> dict[str, Any]:
