@@ -333,8 +333,9 @@ class ControllerNode:
             self._detail_now = verdict.detail
             self._on_transition(t_ns, Mode.FAULT, verdict.fault)
             self.mode, self.fault = Mode.FAULT, verdict.fault
-        self.u[:] = verdict.u_safe / 100.0 * lim
-        self.u_sent[:] = verdict.u_safe if outputs_enabled(self.mode) else 0.0
+        u_safe = np.array(verdict.u_safe)
+        self.u[:] = u_safe / 100.0 * lim
+        self.u_sent[:] = u_safe if outputs_enabled(self.mode) else 0.0
 
     def _frozen_sensor(self) -> str | None:
         """Plausibility of the displacement sensors: a reading that says the leg moves but

@@ -50,7 +50,9 @@ failing one is reported, for the lowest leg. A value exactly at a limit passes.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeAlias, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,11 +61,13 @@ from controller.states import Fault
 from hil.nodeconfig import Limits
 
 FloatArray = NDArray[np.float64]
-#: ``(y, ydot, p1, p2)``: stroke (m), velocity (m/s), chamber pressures (Pa), each shape (N,).
-Measurements = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+#: One value per leg: a sequence of floats (the node's lists) or an array of shape (N,).
+PerLeg: TypeAlias = Sequence[float] | FloatArray
+#: ``(y, ydot, p1, p2)``: stroke (m), velocity (m/s), chamber pressures (Pa), one per leg.
+Measurements: TypeAlias = tuple[PerLeg, PerLeg, PerLeg, PerLeg]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class SafetyVerdict:
     """Outcome of one `check`.
 
@@ -73,13 +77,13 @@ class SafetyVerdict:
         `Fault.NONE`, or the first fault found.
     detail : str
         One line naming the leg, the value and the limit ("" without a fault).
-    u_safe : ndarray, shape (N,)
+    u_safe : tuple of float, one per leg
         Spool setpoints to send, % of x_v,max: saturated and rate limited, zeros on a fault.
     """
 
     fault: Fault
     detail: str
-    u_safe: FloatArray
+    u_safe: tuple[float, ...]
 
 
 def _first_nonfinite(values: list[float]) -> int | None:
@@ -89,11 +93,21 @@ def _first_nonfinite(values: list[float]) -> int | None:
     return None
 
 
+def _floats(a: PerLeg) -> list[float] | None:
+    """``a`` as a list of floats (the list itself if it is one); None for an array not 1-D."""
+    if isinstance(a, np.ndarray):
+        if a.ndim != 1:
+            return None
+        out: list[float] = a.astype(float, copy=False).tolist()
+        return out
+    return a if type(a) is list else list(a)
+
+
 def check(
     limits: Limits,
     meas: Measurements,
-    u_cmd: FloatArray,
-    u_prev: FloatArray,
+    u_cmd: PerLeg,
+    u_prev: PerLeg,
     overruns: int,
     t_ns: int,
 ) -> SafetyVerdict:
@@ -103,12 +117,12 @@ def check(
     ----------
     limits : Limits
         The ``[limits]`` section.
-    meas : tuple of 4 ndarray, each shape (N,)
+    meas : tuple of 4 sequences of float (or arrays of shape (N,))
         ``(y, ydot, p1, p2)`` of every leg: stroke from mid-stroke (m), velocity (m/s),
         chamber pressures (Pa), from valid sensor frames.
-    u_cmd : ndarray, shape (N,)
+    u_cmd : sequence of float, one per leg (or an array of shape (N,))
         Spool setpoints the law asks for, % of x_v,max.
-    u_prev : ndarray, shape (N,)
+    u_prev : sequence of float, one per leg (or an array of shape (N,))
         Setpoints sent in the previous cycle (``u_safe`` of the last verdict; 0 after a
         start or a fault), % of x_v,max.
     overruns : int
@@ -120,19 +134,25 @@ def check(
     -------
     SafetyVerdict
 
+    Raises
+    ------
+    ValueError
+        The inputs do not all have one value per leg (N values like ``u_cmd``).
+
     Notes
     -----
     The checks run on Python floats leg by leg (four legs: a few microseconds, where numpy's
-    per-call overhead made it tens); the results are the same as elementwise numpy.
+    per-call overhead made it tens); the results are the same as elementwise numpy. Lists are
+    read as they are (the controller node's path, no conversion); arrays via ``tolist()``.
     """
-    arrays = [np.asarray(a, dtype=float) for a in (u_cmd, *meas, u_prev)]
-    n = arrays[0].shape[0] if arrays[0].ndim == 1 else -1
-    if any(a.shape != (n,) for a in arrays):
+    cols = [_floats(a) for a in (u_cmd, *meas, u_prev)]
+    n = -1 if cols[0] is None else len(cols[0])
+    if any(c is None or len(c) != n for c in cols):
         raise ValueError(f"check: every array must have shape ({n},) like u_cmd")
-    u, y, ydot, p1, p2, prev = (a.tolist() for a in arrays)
+    u, y, ydot, p1, p2, prev = cast(list[list[float]], cols)
 
     def fault(code: Fault, text: str) -> SafetyVerdict:
-        return SafetyVerdict(code, f"{text} at t = {t_ns / 1e9:.3f} s", np.zeros(n))
+        return SafetyVerdict(code, f"{text} at t = {t_ns / 1e9:.3f} s", (0.0,) * n)
 
     for name, arr in (("y", y), ("ydot", ydot), ("p1", p1), ("p2", p2)):
         if (i := _first_nonfinite(arr)) is not None:
@@ -171,11 +191,13 @@ def check(
     step = limits.spool_step_max
     s_max = limits.spool_max
     # np.clip(np.clip(u, prev - step, prev + step), -spool_max, spool_max), leg by leg
-    u_safe = [
-        min(max(min(max(ui, pi - step), pi + step), -s_max), s_max)
-        for ui, pi in zip(u, prev, strict=True)
-    ]
-    return SafetyVerdict(Fault.NONE, "", np.array(u_safe))
+    u_safe = tuple(
+        [
+            float(min(max(min(max(ui, pi - step), pi + step), -s_max), s_max))
+            for ui, pi in zip(u, prev, strict=True)
+        ]
+    )
+    return SafetyVerdict(Fault.NONE, "", u_safe)
 
 
-__all__ = ["Measurements", "SafetyVerdict", "check"]
+__all__ = ["Measurements", "PerLeg", "SafetyVerdict", "check"]

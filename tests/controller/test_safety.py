@@ -194,3 +194,53 @@ def test_paper_scenario_passes_the_default_limits_with_margin() -> None:
     assert np.max(np.abs(r.y)) < HI - 0.05 * (HI - LO) / 2
     assert np.max(np.abs(ydot)) < 0.95 * LIM.velocity_max
     assert max(r.p1.max(), r.p2.max()) < 0.95 * LIM.pressure_max
+
+
+def _as_lists(v: dict[str, np.ndarray]) -> dict[str, list[float]]:
+    return {k: a.tolist() for k, a in v.items()}
+
+
+def _verdict_cases() -> list[tuple[dict[str, np.ndarray], int]]:
+    cases = [(nominal(), 0), (nominal(), LIM.overrun_budget + 1)]
+    cases += [(with_value(key, 2, beyond), 0) for key, _, beyond, _ in LIMIT_CASES]
+    cases += [(with_value(k, 1, np.nan), 0) for k in ("y", "ydot", "p1", "p2", "u", "u_prev")]
+    sat = nominal()
+    sat["u"] = np.array([150.0, -150.0, 30.0, -100.0])
+    cases.append((sat, 0))
+    return cases
+
+
+@pytest.mark.parametrize(("v", "overruns"), _verdict_cases())
+def test_lists_of_floats_get_the_verdict_of_arrays(v: dict[str, np.ndarray], overruns: int) -> None:
+    # the controller node passes its measurements and commands as lists
+    ref = run(v, overruns)
+    got = run(_as_lists(v), overruns)  # type: ignore[arg-type]
+    assert (got.fault, got.detail) == (ref.fault, ref.detail)
+    assert got.u_safe == ref.u_safe and all(type(x) is float for x in got.u_safe)
+    lists = _as_lists(v)
+    tup = check(
+        LIM,
+        (tuple(lists["y"]), lists["ydot"], lists["p1"], lists["p2"]),
+        tuple(lists["u"]),
+        lists["u_prev"],
+        overruns,
+        1_250_000_000,
+    )
+    assert tup == ref
+
+
+def test_integer_setpoints_come_back_as_floats() -> None:
+    v = _as_lists(nominal())
+    verdict = check(
+        LIM, (v["y"], v["ydot"], v["p1"], v["p2"]), [50, -50, 20, 0], [49, -49, 20, 0], 0, 0
+    )
+    assert verdict.u_safe == (50.0, -50.0, 20.0, 0.0)
+    assert all(type(x) is float for x in verdict.u_safe)
+
+
+def test_a_list_of_another_length_is_rejected() -> None:
+    v = _as_lists(nominal())
+    with pytest.raises(ValueError, match=r"shape \(4,\)"):
+        check(LIM, (v["y"], v["ydot"], v["p1"][:3], v["p2"]), v["u"], v["u_prev"], 0, 0)
+    with pytest.raises(ValueError, match="shape"):
+        check(LIM, (v["y"], v["ydot"], v["p1"], v["p2"]), np.zeros((4, 1)), v["u_prev"], 0, 0)
