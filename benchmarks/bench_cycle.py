@@ -3,15 +3,22 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_cycle.py [--duration S] [--freeze-gc]
+        [--writer {pumped,thread}]
 
 The embedded pair of ``hil run --bus virtual`` (`hil.session`: both nodes, in-process
 `MemoryBus`), stepped in lockstep like `hil.session.run_embedded`, paper scenario. Only the
 controller's part of each step is timed: frames in (``wait_for``: receive, E2E/counter/range
 checks, decode) -> state machine and checks -> control law -> safety supervisor -> frames out
-(pack, send) -> log queue (the controller's `LogWriter`; its writer thread runs meanwhile).
+(pack, send) -> log queue (the controller's `LogWriter`).
 Cycles of the RUNNING state (the law runs) are reported separately from all cycles.
-The share of a core is the loop thread's CPU time per cycle times the rate (500 Hz); the
-writer thread's serialisation is not in it (see docs/performance.md).
+
+The log is forwarded to its writer process as in a real-time node (``hil controller``,
+`hil.session.run_node`): by the loop after each cycle (``pumped``, `LogWriter.pump`, timed
+on its own and reported as "pump"), or, with ``--writer thread``, by the writer's forwarding
+thread, which then takes the GIL in between the loop's cycles (lockstep produces faster than
+real time). The share of a core is the loop thread's CPU time per cycle times the rate
+(500 Hz), with and without the pump; the writer process's serialisation is not in it (see
+docs/performance.md).
 """
 
 from __future__ import annotations
@@ -40,6 +47,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
     ap.add_argument("--freeze-gc", action="store_true", help="gc.freeze() and disable first")
+    ap.add_argument(
+        "--writer",
+        choices=("pumped", "thread"),
+        default="pumped",
+        help="who forwards the log to its writer process: the loop after each cycle, or a thread",
+    )
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="bench_cycle_"))
     cfg = with_changes(
@@ -53,7 +66,11 @@ def main() -> None:
     params = design(cfg, rig)
     net = MemoryNetwork()
     emu_buses, ctl_buses = memory_buses(net, "emulator"), memory_buses(net, "controller")
-    log = open_log(cfg, "controller", out, None, {"mode": "lockstep", "bench": "true"})
+    pumped = args.writer == "pumped"
+    log = open_log(
+        cfg, "controller", out, None, {"mode": "lockstep", "bench": "true"}, pumped=pumped
+    )
+    pump = getattr(log, "pump", None) if pumped else None
     emu = EmulatorNode(rig, cfg, scenario, emu_buses)
     ctl = ControllerNode(rig, cfg, scenario, ctl_buses, params, log)
     period_ns = cfg.loop.period_ns
@@ -61,6 +78,8 @@ def main() -> None:
     wall = np.zeros(n_max, dtype=np.int64)
     cpu = np.zeros(n_max, dtype=np.int64)
     running = np.zeros(n_max, dtype=bool)
+    pump_wall = np.zeros(n_max, dtype=np.int64)
+    pump_cpu = np.zeros(n_max, dtype=np.int64)
     if args.freeze_gc:
         gc.collect()
         gc.freeze()
@@ -83,6 +102,11 @@ def main() -> None:
             wall[step] = clock() - t0
             cpu[step] = cpu_clock() - c0
             running[step] = ctl.law_calls > calls
+            if pump is not None:
+                c0, t0 = cpu_clock(), clock()
+                pump()
+                pump_wall[step] = clock() - t0
+                pump_cpu[step] = cpu_clock() - c0
             step += 1
     finally:
         close_all([*emu_buses.values(), *ctl_buses.values()])
@@ -93,7 +117,8 @@ def main() -> None:
     rate = cfg.loop.rate
     w, c, r = wall[:step], cpu[:step], running[:step]
     print(
-        f"bench_cycle: controller cycle, lockstep over MemoryBus, logging on, "
+        f"bench_cycle: controller cycle, lockstep over MemoryBus, logging on "
+        f"({'pumped by the loop' if pumped else 'forwarded by a thread'}), "
         f"{args.duration:g} s paper scenario, gc {'frozen' if args.freeze_gc else 'on'}; "
         f"{machine()}"
     )
@@ -104,6 +129,11 @@ def main() -> None:
         f"  share of one core at {rate:g} Hz (loop thread CPU, RUNNING): {share:5.1f} %"
         f"  (wall-based: {float(w[r].mean()) * 1e-9 * rate * 100.0:5.1f} %)"
     )
+    if pump is not None:
+        pw, pc = pump_wall[:step], pump_cpu[:step]
+        print(f"  pump after each cycle: {fmt(summary_us(pw))}")
+        both = float((c[r] + pc[r]).mean()) * 1e-9 * rate * 100.0
+        print(f"  share of one core with the pump (RUNNING): {both:5.1f} %")
 
 
 if __name__ == "__main__":
