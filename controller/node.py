@@ -12,10 +12,16 @@ Reference and load model come from the `Scenario` at the scenario time ``tau``: 
 the controller entered RUNNING (the trajectory starts when the valves are live, not when the
 process started). The heartbeat goes out at its period and at once on every state change, so
 the emulator learns the same time zero from the first ``State = RUNNING`` heartbeat.
+
+The cycle runs on Python floats: the measurements, commands and the law's state are lists
+(`law.step_rows`, `Sinusoid.value_at`, `safety.check` on sequences), since at four legs
+numpy's per-call overhead, not arithmetic, is what a cycle costs. The attributes ``u``, ``y``,
+``ydot``, ``p1``, ``p2``, ``u_sent`` and ``state`` give them as arrays (copies).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from math import isfinite
@@ -43,40 +49,46 @@ VALVE_FAULT_STATE = 3
 
 @dataclass
 class TrackingStats:
-    """Running max and RMS of the tracking error per leg, whole run and per 10 s window."""
+    """Running max and RMS of the tracking error per leg, whole run and per 10 s window.
+
+    On Python floats (one list entry per leg); the error is finite (the node checks its
+    measurements before the law runs).
+    """
 
     n_legs: int
     window_s: float = 10.0
-    max_abs: np.ndarray = field(init=False)
-    sum_sq: np.ndarray = field(init=False)
+    max_abs: list[float] = field(init=False)
+    sum_sq: list[float] = field(init=False)
     count: int = 0
     windows: dict[int, list[float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.max_abs = np.zeros(self.n_legs)
-        self.sum_sq = np.zeros(self.n_legs)
+        self.max_abs = [0.0] * self.n_legs
+        self.sum_sq = [0.0] * self.n_legs
 
-    def add(self, t_s: float, e: np.ndarray) -> None:
+    def add(self, t_s: float, e: list[float]) -> None:
         """Add one sample of the error (m) per leg."""
-        a = np.abs(e)
-        np.maximum(self.max_abs, a, out=self.max_abs)
-        self.sum_sq += e * e
-        self.count += 1
+        max_abs, sum_sq = self.max_abs, self.sum_sq
+        a = [abs(x) for x in e]
         w = int(t_s // self.window_s)
         cur = self.windows.get(w)
         if cur is None:
-            self.windows[w] = [float(v) for v in a]
-        else:
-            for i in range(self.n_legs):
-                if a[i] > cur[i]:
-                    cur[i] = float(a[i])
+            self.windows[w] = cur = list(a)
+        for i, (ai, ei) in enumerate(zip(a, e, strict=True)):
+            if ai > max_abs[i]:
+                max_abs[i] = ai
+            sum_sq[i] += ei * ei
+            if ai > cur[i]:
+                cur[i] = ai
+        self.count += 1
 
     def summary(self) -> dict[str, Any]:
         """JSON-able figures (m)."""
-        rms = np.sqrt(self.sum_sq / self.count) if self.count else self.sum_sq
+        c = self.count
+        rms = [math.sqrt(s / c) for s in self.sum_sq] if c else list(self.sum_sq)
         return {
-            "max_abs_error_m": self.max_abs.tolist(),
-            "rms_error_m": rms.tolist(),
+            "max_abs_error_m": list(self.max_abs),
+            "rms_error_m": rms,
             "window_s": self.window_s,
             "max_abs_error_per_window_m": {
                 f"{w * self.window_s:g}-{(w + 1) * self.window_s:g}": v
@@ -160,6 +172,13 @@ class ControllerNode:
         self.names_by_id = {
             bus: {m.frame_id: m.name for m in db.messages} for bus, db in self.db.items()
         }
+        self._reset_ids = {
+            bus: frozenset(m.frame_id for m in db.messages if m.name == "CTRL_RESET")
+            for bus, db in self.db.items()
+        }
+        sp = self.parser["sensors"]
+        # the parser's receive state of each sensor message (the same objects all run long)
+        self._sensor_states = [(n, sp.state(n)) for n in (*self.pos, *self.pres)]
         self._expected = {
             bus: self._schedule(bus, names)
             for bus, names in (
@@ -167,22 +186,30 @@ class ControllerNode:
                 ("valves", [*self.status, "ESTOP"]),
             )
         }
+        self._expected_every = math.lcm(*(e for sched in self._expected.values() for _, e in sched))
+        self._expected_cache: dict[int, Mapping[str, frozenset[int]]] = {}
         hb = self.db["valves"].get_message_by_name("CTRL_HEARTBEAT")
         self.hb_every = max(1, round((hb.cycle_time or 10) * 1e6 / self.period_ns))
         self.mode = Mode.INIT
         self.fault = Fault.NONE
         self.fault_detail = ""
         self._detail_now = ""
-        self.state = law.initial_state(self.n, params)
-        self.u = np.zeros(self.n)
-        self.u_sent = np.zeros(self.n)  # % of x_v,max sent last cycle (rate limit)
+        # the cycle's numbers as lists of floats, one per leg; a new list whenever they change
+        # (never modified in place: a queued log record may hold one)
+        self._rows = law.initial_rows(self.n, params)  # the law's state (`law.step_rows`)
+        self._law_k = 0  # ticks of the law since RUNNING began
+        self._task_state = law.initial_state(self.n, params)  # the task-space law's state
+        self._u = [0.0] * self.n  # spool commands, m
+        self._u_sent = [0.0] * self.n  # % of x_v,max sent last cycle (rate limit)
         self._last_y = [float("nan")] * self.n  # frozen-sensor check (`_frozen_sensor`)
         self._last_v = [float("nan")] * self.n
         self._frozen_cycles = [0] * self.n
-        self.y = np.zeros(self.n)
-        self.ydot = np.zeros(self.n)
-        self.p1 = np.zeros(self.n)
-        self.p2 = np.zeros(self.n)
+        self._y = [0.0] * self.n  # measurements of the last valid sensor frames
+        self._ydot = [0.0] * self.n
+        self._p1 = [0.0] * self.n
+        self._p2 = [0.0] * self.n
+        self._legs = tuple(scenario.legs[: self.n])
+        self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
         self.reset_requested = False
         self.safe_cycles = 0
         self.t_run_ns: int | None = None  # when RUNNING began: the scenario's time zero
@@ -196,6 +223,44 @@ class ControllerNode:
         self.transitions: list[tuple[float, str, str]] = []
         self.overruns = 0
 
+    # -- the cycle's numbers as arrays (copies), for tests and tools ------------------------
+    @property
+    def u(self) -> np.ndarray:
+        """Spool commands of the last cycle, m, shape (N,)."""
+        return np.array(self._u)
+
+    @property
+    def u_sent(self) -> np.ndarray:
+        """Setpoints sent last cycle (what the rate limit starts from), % of x_v,max."""
+        return np.array(self._u_sent)
+
+    @property
+    def y(self) -> np.ndarray:
+        """Measured strokes of the last valid sensor frames, m, shape (N,)."""
+        return np.array(self._y)
+
+    @property
+    def ydot(self) -> np.ndarray:
+        """Measured velocities, m/s, shape (N,)."""
+        return np.array(self._ydot)
+
+    @property
+    def p1(self) -> np.ndarray:
+        """Measured cap-side chamber pressures, Pa, shape (N,)."""
+        return np.array(self._p1)
+
+    @property
+    def p2(self) -> np.ndarray:
+        """Measured rod-side chamber pressures, Pa, shape (N,)."""
+        return np.array(self._p2)
+
+    @property
+    def state(self) -> law.ControllerState:
+        """The control law's state (a task-space scenario: the coupled law's)."""
+        if self.targets is not None:
+            return self._task_state
+        return law.state_from_rows(self.params, self._rows, self._law_k)
+
     def _schedule(self, bus: str, names: list[str]) -> list[tuple[int, int]]:
         out = []
         for name in names:
@@ -207,10 +272,14 @@ class ControllerNode:
     # -- Node interface ---------------------------------------------------------------------
     def expected(self, step: int) -> Mapping[str, frozenset[int]]:
         """In lockstep: every frame the emulator sends for this step."""
-        return {
-            bus: frozenset(fid for fid, every in sched if step % every == 0)
-            for bus, sched in self._expected.items()
-        }
+        key = step % self._expected_every  # the pattern repeats with this period
+        ids = self._expected_cache.get(key)
+        if ids is None:
+            ids = self._expected_cache[key] = {
+                bus: frozenset(fid for fid, every in sched if step % every == 0)
+                for bus, sched in self._expected.items()
+            }
+        return ids
 
     def on_frame(self, bus: str, msg: can.Message, t_ns: int) -> None:
         """Check one frame; only frames that pass are stored (decoded) by the parser."""
@@ -218,16 +287,16 @@ class ControllerNode:
         self.frames_received += 1
         parser = self.parser[bus]
         result = parser.update(msg, t_ns)
-        name = self.names_by_id[bus].get(msg.arbitration_id, "?")
         if result is not FrameResult.OK:
+            name = self.names_by_id[bus].get(msg.arbitration_id, "?")
             key = result.name
             self.rejected[key] = self.rejected.get(key, 0) + 1
             self.rec.event(
                 t_ns, "WARNING", "frame_rejected", f"{bus} 0x{msg.arbitration_id:03X} {name}: {key}"
             )
             return
-        if name == "CTRL_RESET":
-            values = parser.values(name)
+        if msg.arbitration_id in self._reset_ids[bus]:
+            values = parser.values("CTRL_RESET")
             if values is not None and values.get("ResetRequest"):
                 self.reset_requested = True
 
@@ -252,7 +321,7 @@ class ControllerNode:
         if self.mode is Mode.RUNNING:
             self._control(t_ns)
         else:
-            self.u[:] = 0.0
+            self._u = [0.0] * self.n
         if outputs_enabled(self.mode):
             self._supervise(t_ns)
         if self.mode is Mode.SAFE or (self.mode is Mode.FAULT and inputs.finished):
@@ -266,37 +335,46 @@ class ControllerNode:
         sp.check(t_ns)
         vp.check(t_ns)
         fault, detail = Fault.NONE, ""
-        bad = [n for n in (*self.pos, *self.pres) if not sp.state(n).valid]
-        sensors_valid = not bad
-        if bad:
-            why = _reason(sp, bad[0])
+        bad = None
+        for name, st in self._sensor_states:
+            if not st.valid:
+                bad = name
+                break
+        sensors_valid = bad is None
+        if bad is not None:
+            why = _reason(sp, bad)
             fault = Fault.SENSOR_TIMEOUT if why in ("TIMEOUT", "NO_DATA") else Fault.SENSOR_INVALID
-            detail = f"{bad[0]}: {why}"
+            detail = f"{bad}: {why}"
         else:
             finite = True
-            for i in range(self.n):
-                pv, pr = sp.values(self.pos[i]), sp.values(self.pres[i])
+            ys, yds, p1s, p2s = [], [], [], []
+            for pos, pres in zip(self.pos, self.pres, strict=True):
+                pv, pr = sp.values(pos), sp.values(pres)
                 assert pv is not None and pr is not None  # valid messages have values
                 y, ydot, p1, p2 = pv["Position"], pv["Velocity"], pr["P1"], pr["P2"]
                 finite = finite and isfinite(y) and isfinite(ydot)
                 finite = finite and isfinite(p1) and isfinite(p2)
-                self.y[i], self.ydot[i], self.p1[i], self.p2[i] = y, ydot, p1, p2
+                ys.append(y)
+                yds.append(ydot)
+                p1s.append(p1)
+                p2s.append(p2)
+            self._y, self._ydot, self._p1, self._p2 = ys, yds, p1s, p2s
             if not finite:
                 fault, detail = Fault.INTERNAL, "non-finite measurement"
             elif self.mode is Mode.RUNNING:
                 stuck = self._frozen_sensor()
                 if stuck is not None:
                     fault, detail = Fault.SENSOR_INVALID, stuck
-        states = {n: _signal(vp, n, "State") for n in self.status}
-        valves_valid = all(v is not None for v in states.values())
-        valves_enabled = valves_valid and all(v == ENABLED for v in states.values())
+        states = [_signal(vp, n, "State") for n in self.status]
+        valves_valid = all(v is not None for v in states)
+        valves_enabled = valves_valid and all(v == ENABLED for v in states)
         if fault is Fault.NONE and self.mode is Mode.RUNNING:
             if not valves_valid:
-                name = next(n for n, v in states.items() if v is None)
+                name = self.status[next(i for i, v in enumerate(states) if v is None)]
                 fault, detail = Fault.VALVE_TIMEOUT, f"{name}: {_reason(vp, name)}"
             elif not valves_enabled:
-                name = next(n for n, v in states.items() if v != ENABLED)
-                fault, detail = Fault.VALVE_FAULT, f"{name}: state {states[name]:g}"
+                i = next(i for i, v in enumerate(states) if v != ENABLED)
+                fault, detail = Fault.VALVE_FAULT, f"{self.status[i]}: state {states[i]:g}"
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
         # (the DBC: a lost ESTOP frame counts as STOP); before that it only blocks start-up
         stops = [_signal(p, "ESTOP", "StopRequest") for p in (sp, vp)]
@@ -323,9 +401,9 @@ class ControllerNode:
         lim = self.params.u_limit_m
         verdict = safety.check(
             self.cfg.limits,
-            (self.y, self.ydot, self.p1, self.p2),
-            self.u / lim * 100.0,
-            self.u_sent,
+            (self._y, self._ydot, self._p1, self._p2),
+            [u / lim * 100.0 for u in self._u],
+            self._u_sent,
             self.overruns,
             t_ns,
         )
@@ -333,9 +411,8 @@ class ControllerNode:
             self._detail_now = verdict.detail
             self._on_transition(t_ns, Mode.FAULT, verdict.fault)
             self.mode, self.fault = Mode.FAULT, verdict.fault
-        u_safe = np.array(verdict.u_safe)
-        self.u[:] = u_safe / 100.0 * lim
-        self.u_sent[:] = u_safe if outputs_enabled(self.mode) else 0.0
+        self._u = [s / 100.0 * lim for s in verdict.u_safe]
+        self._u_sent = list(verdict.u_safe) if outputs_enabled(self.mode) else [0.0] * self.n
 
     def _frozen_sensor(self) -> str | None:
         """Plausibility of the displacement sensors: a reading that says the leg moves but
@@ -347,7 +424,7 @@ class ControllerNode:
         """
         lim = self.cfg.limits
         for i in range(self.n):
-            y, v = float(self.y[i]), float(self.ydot[i])
+            y, v = self._y[i], self._ydot[i]
             if y == self._last_y[i] and v == self._last_v[i]:
                 self._frozen_cycles[i] += 1
             else:
@@ -369,7 +446,9 @@ class ControllerNode:
 
     def _on_transition(self, t_ns: int, mode: Mode, fault: Fault) -> None:
         if mode is Mode.RUNNING:
-            self.state = law.initial_state(self.n, self.params)
+            self._rows = law.initial_rows(self.n, self.params)
+            self._law_k = 0
+            self._task_state = law.initial_state(self.n, self.params)
             if self.t_run_ns is None:
                 self.t_run_ns = t_ns
         level = "ERROR" if mode is Mode.FAULT else "INFO"
@@ -386,42 +465,45 @@ class ControllerNode:
         t_s = t_ns / 1e9
         tau = (t_ns - self.t_run_ns) / 1e9
         if self.targets is not None:
-            self.state, u, internals, y_ref = self.targets.step(
-                self.state, self.y, self.ydot, self.p1, self.p2, tau
+            self._task_state, u_a, internals, y_ref_a = self.targets.step(
+                self._task_state, self.y, self.ydot, self.p1, self.p2, tau
             )
+            y_ref, u = y_ref_a.tolist(), u_a.tolist()
+            e, z, v = internals.e.tolist(), internals.z.tolist(), internals.v.tolist()
+            z_c = internals.z_c.tolist()
         else:
-            legs = self.scenario.legs
-            y_ref = np.array([float(leg.reference.value(tau)) for leg in legs[: self.n]])
-            F_hat = np.array([float(leg.load_model.value(tau)) for leg in legs[: self.n]])
-            dF_hat = np.array([float(leg.load_model.derivative(tau)) for leg in legs[: self.n]])
-            self.state, u, internals = law.step(
-                self.params,
-                self.state,
-                self.y,
-                self.ydot,
-                self.p1,
-                self.p2,
-                y_ref,
-                F_hat,
-                dF_hat,
-                tau,
+            legs = self._legs
+            y_ref = [leg.reference.value_at(tau) for leg in legs]
+            F_hat = [leg.load_model.value_at(tau) for leg in legs]
+            dF_hat = [leg.load_model.derivative_at(tau) for leg in legs]
+            rows = self._rows
+            self._rows, out = law.step_rows(
+                self.params, rows, self._y, self._ydot, self._p1, self._p2, y_ref, F_hat, dF_hat
             )
+            self._law_k += 1
+            # out rows: law_kernel.OUT_COLUMNS (u, u_unsat, branch, e, v, y, ydot, z3)
+            u = [o[0] for o in out]
+            e = [o[3] for o in out]
+            v = [o[4] for o in out]
+            z = [o[5:8] for o in out]
+            ell = self._ell
+            z_c = [r[:ell] for r in rows]  # the internal model the tick used
         self.law_calls += 1
-        self.u[:] = u
-        self.tracking.add(tau, internals.e)
+        self._u = u
+        self.tracking.add(tau, e)
         self.rec.record(
             STATE_TOPIC,
             round(t_s * 1e9),
             {
                 "t": t_s,
                 "tau": tau,
-                "y_ref": y_ref.tolist(),
-                "y": self.y.tolist(),
-                "e": internals.e.tolist(),
-                "z": internals.z.tolist(),
-                "z_c": internals.z_c.tolist(),
-                "v": internals.v.tolist(),
-                "u": u.tolist(),
+                "y_ref": y_ref,
+                "y": self._y,
+                "e": e,
+                "z": z,
+                "z_c": z_c,
+                "v": v,
+                "u": u,
                 "mode": self.mode.name,
                 **(self.orientation.record(tau, self.y) if self.orientation is not None else {}),
             },
@@ -453,7 +535,7 @@ class ControllerNode:
         enable = outputs_enabled(self.mode)
         mode = 1 if enable else 0
         lim = self.params.u_limit_m
-        u = self.u.tolist()
+        u = self._u
         for i, name in enumerate(self.cmd_names):
             pct = u[i] / lim * 100.0 if enable else 0.0
             self._send(name, {"SpoolSetpoint": pct, "Enable": int(enable), "Mode": mode}, t_ns)

@@ -1,0 +1,134 @@
+"""Tests of controller.node on Python floats: tracking figures, the array views, the schedule.
+
+The closed loop itself (start-up, faults, replay) is tested in tests/hil; here the node's own
+bookkeeping that the cycle now does on lists instead of arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller import law
+from controller.node import ControllerNode, TrackingStats
+from controller.states import Mode
+from hil.can.membus import MemoryNetwork
+from hil.config import load_rig
+from hil.nodeconfig import NodeConfig, with_changes
+from hil.runtime.loop import close_all, wait_for
+from hil.runtime.recorder import MemoryRecorder
+from hil.scenario import load_scenario
+from hil.session import design, memory_buses
+from plant_emulator.node import EmulatorNode
+
+CFG = with_changes(NodeConfig(), loop={"mode": "lockstep"})
+RIG = load_rig()
+PERIOD = CFG.loop.period_ns
+
+
+def test_tracking_stats_on_floats_match_numpy() -> None:
+    rng = np.random.default_rng(2)
+    e = rng.normal(0.0, 0.01, (900, 4))
+    t = np.arange(900) * 0.05  # 45 s: five 10 s windows
+    stats = TrackingStats(4)
+    for tk, ek in zip(t.tolist(), e.tolist(), strict=True):
+        stats.add(tk, ek)
+    s = stats.summary()
+    assert s["max_abs_error_m"] == np.abs(e).max(axis=0).tolist()
+    sum_sq = np.zeros(4)
+    for row in e:  # the running sum in the order the node adds it
+        sum_sq += row * row
+    assert s["rms_error_m"] == np.sqrt(sum_sq / 900).tolist()
+    windows = s["max_abs_error_per_window_m"]
+    assert list(windows) == ["0-10", "10-20", "20-30", "30-40", "40-50"]
+    for j, v in enumerate(windows.values()):
+        in_window = (t >= 10 * j) & (t < 10 * (j + 1))
+        assert v == np.abs(e[in_window]).max(axis=0).tolist()
+    assert all(type(x) is float for x in s["max_abs_error_m"] + s["rms_error_m"])
+
+
+def test_tracking_stats_without_samples() -> None:
+    s = TrackingStats(3).summary()
+    assert s["max_abs_error_m"] == s["rms_error_m"] == [0.0, 0.0, 0.0]
+    assert s["max_abs_error_per_window_m"] == {}
+
+
+@pytest.fixture(scope="module")
+def running() -> tuple[ControllerNode, MemoryRecorder]:
+    """The paper scenario's pair over the in-process bus, 60 cycles: the controller RUNNING."""
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    rec = MemoryRecorder()
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    try:
+        for k in range(60):
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * PERIOD, 0.01)
+                node.cycle(k, k * PERIOD)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    return ctl, rec
+
+
+def test_array_views_are_copies_of_the_cycle_numbers(
+    running: tuple[ControllerNode, MemoryRecorder],
+) -> None:
+    ctl, rec = running
+    assert ctl.mode is Mode.RUNNING and ctl.law_calls > 40
+    last = [r[2] for r in rec.records if r[0] == "/controller/state"][-1]
+    lim = ctl.params.u_limit_m
+    for name in ("u", "y", "ydot", "p1", "p2", "u_sent"):
+        a = getattr(ctl, name)
+        assert isinstance(a, np.ndarray) and a.shape == (4,) and a.dtype == np.float64, name
+        a[:] = 123.0  # a copy: the node's own numbers are untouched
+        assert not np.any(getattr(ctl, name) == 123.0), name
+    assert ctl.y.tolist() == last["y"]
+    assert ctl.u.tolist() == last["u"]  # neither limiter acts in the paper run
+    np.testing.assert_allclose(ctl.u_sent, ctl.u / lim * 100.0, rtol=1e-12)
+    assert np.any(ctl.u != 0.0) and np.all(np.abs(ctl.ydot) < 10.0)
+
+
+def test_state_property_is_the_law_state(running: tuple[ControllerNode, MemoryRecorder]) -> None:
+    ctl, rec = running
+    state = ctl.state
+    assert isinstance(state, law.ControllerState)
+    assert state.k == ctl.law_calls  # the law restarted when RUNNING began
+    widths = (state.z_c.shape[1], state.w_buf.shape[1], state.u_hist.shape[1])
+    assert (*widths, state.spool.shape[1]) == law.state_widths(ctl.params)
+    assert state.u_hist[:, -1].tolist() == [r[2] for r in rec.records][-1]["u"]
+
+
+def test_records_hold_lists_of_floats_not_shared_with_later_cycles(
+    running: tuple[ControllerNode, MemoryRecorder],
+) -> None:
+    _, rec = running
+    states = [r[2] for r in rec.records if r[0] == "/controller/state"]
+    a, b = states[-2], states[-1]
+    for key in ("y_ref", "y", "e", "v", "u"):
+        assert a[key] is not b[key] and a[key] != b[key], key
+        assert len(b[key]) == 4 and all(type(x) is float for x in b[key]), key
+    assert [len(r) for r in b["z"]] == [3] * 4 and [len(r) for r in b["z_c"]] == [2] * 4
+    assert [r[0] for r in b["z"]] == b["y"]
+    assert [yr - y for yr, y in zip(b["y_ref"], b["y"], strict=True)] == b["e"]
+    tau = b["tau"]
+    assert b["y_ref"][0] == 2.0 * math.sin(math.pi / 4 * tau)
+
+
+def test_expected_frames_follow_the_schedule(
+    running: tuple[ControllerNode, MemoryRecorder],
+) -> None:
+    ctl, _ = running
+    for step in range(0, 40):
+        got = ctl.expected(step)
+        want = {
+            bus: frozenset(fid for fid, every in sched if step % every == 0)
+            for bus, sched in ctl._expected.items()
+        }
+        assert got == want
+        assert ctl.expected(step + 5 * 7) == want  # cached by the schedule's period
+    assert ctl.expected(5)["sensors"] != ctl.expected(6)["sensors"]  # ESTOP every 5 cycles
