@@ -49,10 +49,10 @@ failing one is reported, for the lowest leg. A value exactly at a limit passes.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TypeAlias, cast
+from math import isfinite
+from typing import TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,8 +88,56 @@ class SafetyVerdict:
 
 def _first_nonfinite(values: list[float]) -> int | None:
     for i, v in enumerate(values):
-        if not math.isfinite(v):
+        if not isfinite(v):
             return i
+    return None
+
+
+def _first_fault(
+    limits: Limits,
+    y: list[float],
+    ydot: list[float],
+    p1: list[float],
+    p2: list[float],
+    u: list[float],
+    prev: list[float],
+    overruns: int,
+) -> tuple[Fault, str] | None:
+    """The first failing check of `check` in its order, with its detail (without the time)."""
+    for name, arr in (("y", y), ("ydot", ydot), ("p1", p1), ("p2", p2)):
+        if (i := _first_nonfinite(arr)) is not None:
+            return Fault.INTERNAL, f"leg {i + 1}: non-finite measurement {name}"
+    for name, arr in (("spool command", u), ("previous spool command", prev)):
+        if (i := _first_nonfinite(arr)) is not None:
+            return Fault.INTERNAL, f"leg {i + 1}: non-finite {name}"
+    if overruns > limits.overrun_budget:
+        return (
+            Fault.CYCLE_OVERRUN,
+            f"{overruns} missed deadlines, budget {limits.overrun_budget}",
+        )
+    lo = limits.stroke_min + limits.stroke_margin
+    hi = limits.stroke_max - limits.stroke_margin
+    for i, v in enumerate(y):
+        if v < lo or v > hi:
+            return (
+                Fault.STROKE_LIMIT,
+                f"leg {i + 1}: stroke {v:.4f} m outside the soft limits [{lo:g}, {hi:g}] m",
+            )
+    v_max = limits.velocity_max
+    for i, v in enumerate(ydot):
+        if abs(v) > v_max:
+            return (
+                Fault.STROKE_LIMIT,
+                f"leg {i + 1}: velocity {v:.4f} m/s beyond +/-{v_max:g} m/s",
+            )
+    p_max = limits.pressure_max
+    for name, arr in (("p1", p1), ("p2", p2)):
+        for i, v in enumerate(arr):
+            if v > p_max:
+                return (
+                    Fault.PRESSURE_LIMIT,
+                    f"leg {i + 1}: {name} {v / 1e6:.3f} MPa above {p_max / 1e6:g} MPa",
+                )
     return None
 
 
@@ -145,59 +193,52 @@ def check(
     per-call overhead made it tens); the results are the same as elementwise numpy. Lists are
     read as they are (the controller node's path, no conversion); arrays via ``tolist()``.
     """
-    cols = [_floats(a) for a in (u_cmd, *meas, u_prev)]
-    n = -1 if cols[0] is None else len(cols[0])
-    if any(c is None or len(c) != n for c in cols):
-        raise ValueError(f"check: every array must have shape ({n},) like u_cmd")
-    u, y, ydot, p1, p2, prev = cast(list[list[float]], cols)
-
-    def fault(code: Fault, text: str) -> SafetyVerdict:
-        return SafetyVerdict(code, f"{text} at t = {t_ns / 1e9:.3f} s", (0.0,) * n)
-
-    for name, arr in (("y", y), ("ydot", ydot), ("p1", p1), ("p2", p2)):
-        if (i := _first_nonfinite(arr)) is not None:
-            return fault(Fault.INTERNAL, f"leg {i + 1}: non-finite measurement {name}")
-    for name, arr in (("spool command", u), ("previous spool command", prev)):
-        if (i := _first_nonfinite(arr)) is not None:
-            return fault(Fault.INTERNAL, f"leg {i + 1}: non-finite {name}")
-    if overruns > limits.overrun_budget:
-        return fault(
-            Fault.CYCLE_OVERRUN,
-            f"{overruns} missed deadlines, budget {limits.overrun_budget}",
-        )
+    u, y, ydot, p1, p2, prev = cols = [_floats(a) for a in (u_cmd, *meas, u_prev)]
+    n = -1 if u is None else len(u)
+    for col in cols:
+        if col is None or len(col) != n:
+            raise ValueError(f"check: every array must have shape ({n},) like u_cmd")
+    assert u is not None and y is not None and ydot is not None  # checked above (for mypy)
+    assert p1 is not None and p2 is not None and prev is not None
     lo = limits.stroke_min + limits.stroke_margin
     hi = limits.stroke_max - limits.stroke_margin
-    for i, v in enumerate(y):
-        if v < lo or v > hi:
-            return fault(
-                Fault.STROKE_LIMIT,
-                f"leg {i + 1}: stroke {v:.4f} m outside the soft limits [{lo:g}, {hi:g}] m",
-            )
-    v_max = limits.velocity_max
-    for i, v in enumerate(ydot):
-        if abs(v) > v_max:
-            return fault(
-                Fault.STROKE_LIMIT,
-                f"leg {i + 1}: velocity {v:.4f} m/s beyond +/-{v_max:g} m/s",
-            )
-    p_max = limits.pressure_max
-    for name, arr in (("p1", p1), ("p2", p2)):
-        for i, v in enumerate(arr):
-            if v > p_max:
-                return fault(
-                    Fault.PRESSURE_LIMIT,
-                    f"leg {i + 1}: {name} {v / 1e6:.3f} MPa above {p_max / 1e6:g} MPa",
-                )
+    v_max, p_max = limits.velocity_max, limits.pressure_max
+    # all well, shown with a few builtin calls per input (a sum is finite only if every term
+    # is); otherwise the checks one by one, which find and name the first failing one
+    if not (
+        n > 0
+        and isfinite(sum(y) + sum(ydot) + sum(p1) + sum(p2) + sum(u) + sum(prev))
+        and overruns <= limits.overrun_budget
+        and min(y) >= lo
+        and max(y) <= hi
+        and min(ydot) >= -v_max
+        and max(ydot) <= v_max
+        and max(p1) <= p_max
+        and max(p2) <= p_max
+    ):
+        found = _first_fault(limits, y, ydot, p1, p2, u, prev, overruns)
+        if found is not None:
+            code, text = found
+            return SafetyVerdict(code, f"{text} at t = {t_ns / 1e9:.3f} s", (0.0,) * n)
     step = limits.spool_step_max
     s_max = limits.spool_max
-    # np.clip(np.clip(u, prev - step, prev + step), -spool_max, spool_max), leg by leg
-    u_safe = tuple(
-        [
-            float(min(max(min(max(ui, pi - step), pi + step), -s_max), s_max))
-            for ui, pi in zip(u, prev, strict=True)
-        ]
-    )
-    return SafetyVerdict(Fault.NONE, "", u_safe)
+    neg = -s_max
+    # min(max(min(max(u, prev - step), prev + step), -spool_max), spool_max) leg by leg (as
+    # np.clip twice), written out: max(a, b) is b only if b > a, min(a, b) b only if b < a
+    u_safe = []
+    for ui, pi in zip(u, prev, strict=True):
+        x = pi - step
+        if not x > ui:
+            x = ui
+        c = pi + step
+        if c < x:
+            x = c
+        if neg > x:
+            x = neg
+        if s_max < x:
+            x = s_max
+        u_safe.append(float(x))
+    return SafetyVerdict(Fault.NONE, "", tuple(u_safe))
 
 
 __all__ = ["Measurements", "PerLeg", "SafetyVerdict", "check"]

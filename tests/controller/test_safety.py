@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from controller.safety import SafetyVerdict, check
 from controller.states import Fault
@@ -244,3 +247,105 @@ def test_a_list_of_another_length_is_rejected() -> None:
         check(LIM, (v["y"], v["ydot"], v["p1"][:3], v["p2"]), v["u"], v["u_prev"], 0, 0)
     with pytest.raises(ValueError, match="shape"):
         check(LIM, (v["y"], v["ydot"], v["p1"], v["p2"]), np.zeros((4, 1)), v["u_prev"], 0, 0)
+
+
+def _reference_check(
+    lim: Limits, meas: tuple[list[float], ...], u: list[float], prev: list[float], overruns: int
+) -> tuple[Fault, str, tuple[float, ...]]:
+    """The checks one by one in the documented order, the limiters with min/max."""
+    names = ("y", "ydot", "p1", "p2")
+    for name, arr in zip(names, meas, strict=True):
+        for i, v in enumerate(arr):
+            if not math.isfinite(v):
+                return Fault.INTERNAL, f"leg {i + 1}: non-finite measurement {name}", ()
+    for name, arr in (("spool command", u), ("previous spool command", prev)):
+        for i, v in enumerate(arr):
+            if not math.isfinite(v):
+                return Fault.INTERNAL, f"leg {i + 1}: non-finite {name}", ()
+    if overruns > lim.overrun_budget:
+        return Fault.CYCLE_OVERRUN, "", ()
+    y, ydot, p1, p2 = meas
+    for i, v in enumerate(y):
+        if v < LO or v > HI:
+            return Fault.STROKE_LIMIT, f"leg {i + 1}: stroke", ()
+    for i, v in enumerate(ydot):
+        if abs(v) > lim.velocity_max:
+            return Fault.STROKE_LIMIT, f"leg {i + 1}: velocity", ()
+    for name, arr in (("p1", p1), ("p2", p2)):
+        for i, v in enumerate(arr):
+            if v > lim.pressure_max:
+                return Fault.PRESSURE_LIMIT, f"leg {i + 1}: {name}", ()
+    step, s_max = lim.spool_step_max, lim.spool_max
+    out = tuple(
+        min(max(min(max(ui, pi - step), pi + step), -s_max), s_max)
+        for ui, pi in zip(u, prev, strict=True)
+    )
+    return Fault.NONE, "", out
+
+
+def _near(*points: float) -> st.SearchStrategy[float]:
+    """Values at, next to and between the limits, the special floats."""
+    exact = st.sampled_from([*points, *(math.nextafter(p, -math.inf) for p in points)])
+    beyond = st.sampled_from([math.nextafter(p, math.inf) for p in points])
+    special = st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308])
+    lo, hi = min(points), max(points)
+    return st.one_of(exact, beyond, special, st.floats(lo - 1.0, hi + 1.0))
+
+
+# per input: values well inside its limits, and the limits a value may be put at or beyond
+INPUTS = {
+    "y": ((LO / 2, HI / 2), (LO, HI)),
+    "ydot": ((-LIM.velocity_max / 2, LIM.velocity_max / 2), (-LIM.velocity_max, LIM.velocity_max)),
+    "p1": ((0.0, LIM.pressure_max / 2), (0.0, LIM.pressure_max)),
+    "p2": ((0.0, LIM.pressure_max / 2), (0.0, LIM.pressure_max)),
+    "u": ((-LIM.spool_max, LIM.spool_max), (-LIM.spool_max, LIM.spool_max)),
+    "u_prev": ((-LIM.spool_max, LIM.spool_max), (-LIM.spool_max, LIM.spool_max)),
+}
+
+
+@st.composite
+def _cycles(draw: st.DrawFn) -> tuple[dict[str, list[float]], int]:
+    """Nominal inputs of three legs with up to three values put at, next to or past a limit."""
+    v = {
+        k: draw(st.lists(st.floats(*inner), min_size=3, max_size=3))
+        for k, (inner, _) in INPUTS.items()
+    }
+    for _ in range(draw(st.integers(0, 3))):
+        key = draw(st.sampled_from(sorted(INPUTS)))
+        v[key][draw(st.integers(0, 2))] = draw(_near(*INPUTS[key][1]))
+    overruns = draw(st.sampled_from([0, LIM.overrun_budget, LIM.overrun_budget + 1]))
+    return v, overruns
+
+
+@settings(max_examples=400, deadline=None)
+@given(cycle=_cycles())
+def test_the_quick_all_is_well_path_agrees_with_the_checks_one_by_one(
+    cycle: tuple[dict[str, list[float]], int],
+) -> None:
+    v, overruns = cycle
+    meas = (v["y"], v["ydot"], v["p1"], v["p2"])
+    got = check(LIM, meas, v["u"], v["u_prev"], overruns, 2_000_000)
+    code, detail, u_safe = _reference_check(LIM, meas, v["u"], v["u_prev"], overruns)
+    assert got.fault is code
+    assert got.detail.startswith(detail) and (got.detail == "") == (code is Fault.NONE)
+    if code is Fault.NONE:
+        assert got.u_safe == u_safe
+        # the same limiter, down to the sign of a zero
+        assert [math.copysign(1.0, x) for x in got.u_safe] == [
+            math.copysign(1.0, x) for x in u_safe
+        ]
+    else:
+        assert got.u_safe == (0.0,) * 3
+
+
+def test_the_limiters_keep_the_sign_of_a_zero_as_min_max_do() -> None:
+    step = LIM.spool_step_max
+    v = _as_lists(nominal())
+    meas = (v["y"], v["ydot"], v["p1"], v["p2"])
+    u, prev = [-0.0, 0.0, -0.0, 0.0], [step, -step, step, 0.0]
+    want = tuple(
+        min(max(min(max(a, b - step), b + step), -100.0), 100.0)
+        for a, b in zip(u, prev, strict=True)
+    )
+    got = check(LIM, meas, u, prev, 0, 0).u_safe
+    assert [math.copysign(1.0, x) for x in got] == [math.copysign(1.0, x) for x in want]
