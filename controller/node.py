@@ -45,6 +45,7 @@ STATE_TOPIC = "/controller/state"
 SAFE_CYCLES_BEFORE_EXIT = 5
 ENABLED = 2  # ValveState.ENABLED in VALVE_STATUS_i
 VALVE_FAULT_STATE = 3
+_OK = FrameResult.OK  # an enum member's attribute lookup costs more than a global's
 
 
 @dataclass
@@ -179,6 +180,7 @@ class ControllerNode:
         sp = self.parser["sensors"]
         # the parser's receive state of each sensor message (the same objects all run long)
         self._sensor_states = [(n, sp.state(n)) for n in (*self.pos, *self.pres)]
+        self._leg_messages = list(zip(self.pos, self.pres, strict=True))
         self._expected = {
             bus: self._schedule(bus, names)
             for bus, names in (
@@ -209,6 +211,8 @@ class ControllerNode:
         self._p1 = [0.0] * self.n
         self._p2 = [0.0] * self.n
         self._legs = tuple(scenario.legs[: self.n])
+        self._duration_ns = round(scenario.duration_s * 1e9)
+        self._startup_deadline_ns = round((scenario.duration_s + STARTUP_ALLOWANCE_S) * 1e9)
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
         self.reset_requested = False
         self.safe_cycles = 0
@@ -287,7 +291,7 @@ class ControllerNode:
         self.frames_received += 1
         parser = self.parser[bus]
         result = parser.update(msg, t_ns)
-        if result is not FrameResult.OK:
+        if result is not _OK:
             name = self.names_by_id[bus].get(msg.arbitration_id, "?")
             key = result.name
             self.rejected[key] = self.rejected.get(key, 0) + 1
@@ -346,26 +350,27 @@ class ControllerNode:
             fault = Fault.SENSOR_TIMEOUT if why in ("TIMEOUT", "NO_DATA") else Fault.SENSOR_INVALID
             detail = f"{bad}: {why}"
         else:
-            finite = True
+            values = sp.values
             ys, yds, p1s, p2s = [], [], [], []
-            for pos, pres in zip(self.pos, self.pres, strict=True):
-                pv, pr = sp.values(pos), sp.values(pres)
+            for pos, pres in self._leg_messages:
+                pv, pr = values(pos), values(pres)
                 assert pv is not None and pr is not None  # valid messages have values
-                y, ydot, p1, p2 = pv["Position"], pv["Velocity"], pr["P1"], pr["P2"]
-                finite = finite and isfinite(y) and isfinite(ydot)
-                finite = finite and isfinite(p1) and isfinite(p2)
-                ys.append(y)
-                yds.append(ydot)
-                p1s.append(p1)
-                p2s.append(p2)
+                ys.append(pv["Position"])
+                yds.append(pv["Velocity"])
+                p1s.append(pr["P1"])
+                p2s.append(pr["P2"])
             self._y, self._ydot, self._p1, self._p2 = ys, yds, p1s, p2s
+            # a sum is finite only if every term is; one by one only if it is not (overflow)
+            finite = isfinite(sum(ys) + sum(yds) + sum(p1s) + sum(p2s)) or all(
+                map(isfinite, [*ys, *yds, *p1s, *p2s])
+            )
             if not finite:
                 fault, detail = Fault.INTERNAL, "non-finite measurement"
             elif self.mode is Mode.RUNNING:
                 stuck = self._frozen_sensor()
                 if stuck is not None:
                     fault, detail = Fault.SENSOR_INVALID, stuck
-        states = [_signal(vp, n, "State") for n in self.status]
+        states = [None if (v := vp.values(n)) is None else v["State"] for n in self.status]
         valves_valid = all(v is not None for v in states)
         valves_enabled = valves_valid and all(v == ENABLED for v in states)
         if fault is Fault.NONE and self.mode is Mode.RUNNING:
@@ -441,8 +446,8 @@ class ControllerNode:
     def _finished(self, t_ns: int) -> bool:
         """The scenario is over: its duration since RUNNING began (or it never could start)."""
         if self.t_run_ns is not None:
-            return t_ns - self.t_run_ns >= round(self.scenario.duration_s * 1e9)
-        return t_ns >= round((self.scenario.duration_s + STARTUP_ALLOWANCE_S) * 1e9)
+            return t_ns - self.t_run_ns >= self._duration_ns
+        return t_ns >= self._startup_deadline_ns
 
     def _on_transition(self, t_ns: int, mode: Mode, fault: Fault) -> None:
         if mode is Mode.RUNNING:

@@ -93,6 +93,9 @@ def transition(mode: Mode, latched: Fault, inputs: Inputs) -> tuple[Mode, Fault]
     return Mode.SAFE, Fault.NONE
 
 
+_OUTPUTS_ENABLED = frozenset((Mode.READY, Mode.RUNNING))
+
+
 def outputs_enabled(mode: Mode) -> bool:
     """True when the valves may be enabled (READY: at spool 0; RUNNING: control law)."""
-    return mode in (Mode.READY, Mode.RUNNING)
+    return mode in _OUTPUTS_ENABLED
