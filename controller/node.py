@@ -538,12 +538,11 @@ class ControllerNode:
                 t_ns,
             )
         enable = outputs_enabled(self.mode)
-        mode = 1 if enable else 0
+        on = 1 if enable else 0  # Enable, and Mode: ENABLED (1) or DISABLED (0)
         lim = self.params.u_limit_m
-        u = self._u
-        for i, name in enumerate(self.cmd_names):
-            pct = u[i] / lim * 100.0 if enable else 0.0
-            self._send(name, {"SpoolSetpoint": pct, "Enable": int(enable), "Mode": mode}, t_ns)
+        for name, u in zip(self.cmd_names, self._u, strict=True):
+            pct = u / lim * 100.0 if enable else 0.0
+            self._send(name, {"SpoolSetpoint": pct, "Enable": on, "Mode": on}, t_ns)
 
     def summary(self) -> dict[str, Any]:
         """Figures for the node's summary line."""
