@@ -168,6 +168,9 @@ class ControllerParams:
     kernel : LawKernel
         The law compiled for these parameters (`law_kernel.compile_law`), built on
         construction (also by `dataclasses.replace`); not an argument.
+    state_widths : tuple of 4 int
+        Widths of ``z_c``, ``w_buf``, ``u_hist``, ``spool`` in the state
+        (`law_kernel.state_widths`), also set on construction.
     """
 
     model: LinearizationModel
@@ -177,9 +180,13 @@ class ControllerParams:
     load_compensation: bool = True
     predict: bool = True
     kernel: LawKernel = dataclasses.field(init=False, repr=False, compare=False)
+    state_widths: tuple[int, int, int, int] = dataclasses.field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kernel", compile_law(self))
+        object.__setattr__(self, "state_widths", state_widths(self))
 
     def __reduce__(self) -> tuple[type[ControllerParams], tuple[object, ...]]:
         """Pickle the parameters, not the kernel (a closure): unpickling compiles it again."""
@@ -301,7 +308,7 @@ def state_from_rows(params: ControllerParams, rows: Rows, k: int = 0) -> Control
 
     One array for the whole state; the fields are views of its columns.
     """
-    a, d, h, n_s = state_widths(params)
+    a, d, h, n_s = params.state_widths
     S = np.array(rows, dtype=float).reshape(len(rows), a + d + h + n_s)
     b, c = a + d, a + d + h
     return ControllerState(z_c=S[:, :a], w_buf=S[:, a:b], u_hist=S[:, b:c], spool=S[:, c:], k=k)
@@ -399,15 +406,16 @@ def step(
     DesignError
         The state's widths are not those of ``params`` (`initial_state`).
     """
-    widths = tuple(int(f.shape[1]) for f in (state.z_c, state.w_buf, state.u_hist, state.spool))
-    if widths != state_widths(params):
+    z_c, w_buf, u_hist, spool = state.z_c, state.w_buf, state.u_hist, state.spool
+    widths = (z_c.shape[1], w_buf.shape[1], u_hist.shape[1], spool.shape[1])
+    if widths != params.state_widths:
         raise DesignError(
             f"step: state widths (z_c, w_buf, u_hist, spool) {widths}, the params need "
-            f"{state_widths(params)}"
+            f"{params.state_widths}"
         )
     rows, out = step_rows(
         params,
-        state_rows(state),
+        np.concatenate((z_c, w_buf, u_hist, spool), axis=1).tolist(),
         y.tolist(),
         ydot.tolist(),
         p1.tolist(),
@@ -417,7 +425,12 @@ def step(
         dF_L_hat.tolist(),
     )
     # one array each for the state and the internals; the fields are views of their columns
-    new = state_from_rows(params, rows, state.k + 1)
+    S = np.array(rows)
+    a, d, h, _ = widths
+    b, c = a + d, a + d + h
+    new = ControllerState(
+        z_c=S[:, :a], w_buf=S[:, a:b], u_hist=S[:, b:c], spool=S[:, c:], k=state.k + 1
+    )
     cols = np.array(out).T  # rows: law_kernel.OUT_COLUMNS
     u, u_unsat = cols[0], cols[1]
     internals = Internals(
