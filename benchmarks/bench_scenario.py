@@ -3,14 +3,16 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_scenario.py [--duration S] [--no-log] [--out DIR]
-        [--writer {process,thread}]
+        [--writer {pumped,process,thread}]
 
 Exactly ``hil run --bus virtual --duration 40 --out DIR`` without the CLI: both nodes in this
 process (`hil.session.run_embedded`, lockstep, in-process buses), four legs, both MCAP logs
-(`hil.session.open_log`, whose writers serialise in a child process each; ``--writer thread``
-makes them serialise in their thread instead, as before). Wall time from the start of the
-loop to the last log closed (file finished), and to the end of the loop; the logs' dropped
-items (must be 0).
+(`hil.session.open_log`), each serialised in a child process. ``--writer pumped`` (default,
+as ``hil run``): the loop hands the logs to their processes every
+`hil.session.LOCKSTEP_PUMP_STEPS` steps; ``process``: a forwarding thread per log does (as
+before); ``thread``: the logs serialise in their thread, no child process. Wall time from the
+start of the loop to the last log closed (file finished), and to the end of the loop; the
+logs' dropped items (must be 0).
 """
 
 from __future__ import annotations
@@ -51,9 +53,9 @@ def main() -> None:
     ap.add_argument("--out", default=None, help="folder for the logs (default: a tmp dir)")
     ap.add_argument(
         "--writer",
-        choices=("process", "thread"),
-        default="process",
-        help="where the logs serialise: a child process each (hil run) or the writer thread",
+        choices=("pumped", "process", "thread"),
+        default="pumped",
+        help="child process per log fed by the loop (hil run) or by a thread; or in-thread",
     )
     args = ap.parse_args()
     if args.writer == "thread":
@@ -70,7 +72,14 @@ def main() -> None:
     logs: dict[str, Recorder] = {}
     if not args.no_log:
         for name in ("emulator", "controller"):
-            logs[name] = open_log(cfg, name, out, None, {"mode": "lockstep", "bench": "true"})
+            logs[name] = open_log(
+                cfg,
+                name,
+                out,
+                None,
+                {"mode": "lockstep", "bench": "true"},
+                pumped=args.writer == "pumped",
+            )
     t0 = time.perf_counter()
     try:
         result = run_embedded(cfg, rig, scenario, logs)

@@ -38,6 +38,10 @@ from hil.scenario import Scenario, load_scenario
 from plant_emulator.faults import FaultPlan
 from plant_emulator.node import EmulatorNode
 
+#: Lockstep steps between two hand-overs of the logs to their writer processes (`_alternate`;
+#: of 1, 5, 10, 25 and 100, 10 was the fastest for 10 s paper runs; docs/performance.md).
+LOCKSTEP_PUMP_STEPS = 10
+
 
 def rx_ids(node_kind: str) -> dict[str, set[int]]:
     """Frame IDs each bus of a node consumes (its receive filters)."""
@@ -220,11 +224,11 @@ def run_embedded(
     # collector's full passes in the loop do not walk it again and again (docs/performance.md)
     gc.collect()
     gc.freeze()
+    pumps = [p for r in recs.values() if callable(p := getattr(r, "pump", None))]
     try:
         if cfg.loop.mode == "lockstep":
-            loop = _alternate(emu, ctl, cfg.loop.period_ns, progress)
+            loop = _alternate(emu, ctl, cfg.loop.period_ns, progress, pumps)
         else:
-            pumps = [p for r in recs.values() if callable(p := getattr(r, "pump", None))]
             loop = _shared_realtime(emu, ctl, cfg.loop.period_ns, pumps)
     finally:
         gc.unfreeze()
@@ -317,8 +321,19 @@ def _virtual(cfg: NodeConfig, tag: str) -> NodeConfig:
 
 
 def _alternate(
-    emu: EmulatorNode, ctl: ControllerNode, period_ns: int, progress: Callable[[float], None] | None
+    emu: EmulatorNode,
+    ctl: ControllerNode,
+    period_ns: int,
+    progress: Callable[[float], None] | None,
+    pumps: Sequence[Callable[..., None]] = (),
 ) -> dict[str, Any]:
+    """Lockstep in one thread: each step the emulator's cycle, then the controller's.
+
+    Every `LOCKSTEP_PUMP_STEPS` steps the logs' ``pump(block=True)`` hands what both nodes
+    queued to the writer processes: lossless (a writer that falls behind slows the run), and
+    without a forwarding thread taking the GIL between the cycles (measured: 15-20 % of the
+    wall time of a logged run, docs/performance.md).
+    """
     stats = LoopStats()
     step = 0
     while not ctl.finished():
@@ -330,6 +345,9 @@ def _alternate(
                 stats.peer_timeouts += 1
             node.cycle(step, t_ns)
         step += 1
+        if step % LOCKSTEP_PUMP_STEPS == 0:
+            for pump in pumps:
+                pump(block=True)
         if progress is not None and step % 5000 == 0:
             progress(t_ns / 1e9)
     return {"mode": "lockstep", "steps": step, "peer_timeouts": stats.peer_timeouts}

@@ -113,7 +113,7 @@ def _run(args: argparse.Namespace) -> int:
                         out,
                         cfg.rig or None,
                         {"mode": cfg.loop.mode, "embedded": "true"},
-                        pumped=cfg.loop.mode == "realtime",  # the shared loop forwards its logs
+                        pumped=True,  # the loop forwards its logs (`hil.session._alternate`)
                     )
             realtime: list[dict[str, Any]] = []
             if cfg.loop.mode == "realtime":  # [realtime] applies to this process, as to a node's

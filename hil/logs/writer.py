@@ -68,7 +68,8 @@ _BATCH: Final = 16
 _SEND_BATCH: Final = 8192
 """Most queue items per batch sent to a writer process."""
 _PUMP_BATCH: Final = 2048
-"""Most queue items one `LogWriter.pump` sends (a real-time cycle queues some 35)."""
+"""Most queue items per batch of `LogWriter.pump` (a real-time cycle queues some 35; a
+non-blocking pump sends one batch per call)."""
 _FORWARD_PERIOD_S: Final = 0.05
 """Time between two batches to a writer process while it keeps up: each batch takes the GIL
 from the loop once (a hand-over costs the loop a wake-up on a busy machine)."""
@@ -107,8 +108,8 @@ class LogWriter(can.Listener):
     pumped : bool
         With ``process``: no forwarding thread while the log is open; the caller hands the
         queue to the child with `pump` (a real-time loop does so after each cycle, in its own
-        slack, so no second thread takes the GIL at the loop's wake-up); `close` forwards the
-        rest.
+        slack, so no second thread takes the GIL at the loop's wake-up; a lockstep loop every
+        few steps with ``block=True``, losing nothing); `close` forwards the rest.
 
     Notes
     -----
@@ -424,13 +425,16 @@ class LogWriter(can.Listener):
         kind = name if name in _KINDS else EventKind.INFO
         self._put((EVENT, t_ns, int(lv), name, message, kind))
 
-    def pump(self) -> None:
+    def pump(self, *, block: bool = False) -> None:
         """``pumped`` mode: send what is queued to the writer process (no-op otherwise).
 
-        Called from the loop's thread between cycles. Never blocks: when the pipe has no room
-        for the batch (the child fell behind), the batch waits for the next call and the
-        queue absorbs the rest (dropping, and counting, at its bound). Never raises: a child
-        that died is reported by `close`, and what is logged meanwhile counts as dropped.
+        Called from the loop's thread between cycles. Real time (``block=False``): never
+        blocks; when the pipe has no room for the batch (the child fell behind), the batch
+        waits for the next call and the queue absorbs the rest (dropping, and counting, at its
+        bound). Lockstep (``block=True``): sends the whole queue, waiting while the pipe is
+        full, so a child that falls behind slows the run down instead of losing items. Never
+        raises: a child that died is reported by `close`, and what is logged meanwhile counts
+        as dropped.
         """
         if not self._pumped or self._closed or self._failed is not None:
             return
@@ -441,17 +445,26 @@ class LogWriter(can.Listener):
         try:
             if self._pending:  # the tail of a batch the pipe had no room for last time
                 unsent = self._pending_n
-                self._pending = self._pending[proc.write_some(self._pending) :]
-                if self._pending:
-                    return  # still full: the queue absorbs (and counts drops at its bound)
+                if block:
+                    proc.write(self._pending)
+                    self._pending = b""
+                else:
+                    self._pending = self._pending[proc.write_some(self._pending) :]
+                    if self._pending:
+                        return  # still full: the queue absorbs (and counts drops at its bound)
                 unsent = 0
-            if queue:
+            while queue:
                 batch = [queue.popleft() for _ in range(min(len(queue), _PUMP_BATCH))]
                 unsent = len(batch)
                 data = proc.pack(batch)
-                rest = data[proc.write_some(data) :]
-                if rest:
-                    self._pending, self._pending_n = rest, len(batch)
+                if block:
+                    proc.write(data)
+                else:
+                    rest = data[proc.write_some(data) :]
+                    if rest:
+                        self._pending, self._pending_n = rest, len(batch)
+                    unsent = 0
+                    break  # one batch per real-time call
                 unsent = 0
         except Exception as err:  # the child died or the pipe broke: those items are lost
             self._failed = err

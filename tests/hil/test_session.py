@@ -17,7 +17,7 @@ from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all, wait_for
 from hil.runtime.recorder import MemoryRecorder
 from hil.scenario import load_scenario
-from hil.session import _virtual, design, open_node_buses, run_embedded
+from hil.session import LOCKSTEP_PUMP_STEPS, _virtual, design, open_node_buses, run_embedded
 from hil.simulation import simulate_paper
 from plant_emulator.faults import FaultPlan
 from plant_emulator.node import EmulatorNode
@@ -233,3 +233,25 @@ def test_real_time_in_one_process_pumps_the_logs_after_each_cycle() -> None:
     result = run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.1), recs)
     steps = result["controller"]["loop"]["steps"]
     assert recs["controller"].pumps == recs["emulator"].pumps == steps
+
+
+def test_lockstep_in_one_process_pumps_the_logs_blocking_every_few_steps() -> None:
+    """Lockstep hands the logs over every `LOCKSTEP_PUMP_STEPS` steps, with ``block=True``."""
+
+    class Pumped(MemoryRecorder):
+        calls: list[tuple[int, bool]]
+
+        def pump(self, *, block: bool = False) -> None:
+            self.calls.append((len(self.frames), block))
+
+    recs = {"controller": Pumped(), "emulator": Pumped()}
+    for r in recs.values():
+        r.calls = []
+    cfg = with_changes(NodeConfig(), loop={"mode": "lockstep"}, scenario={"duration": 0.2})
+    result = run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.2), recs)
+    steps = result["controller"]["loop"]["steps"]
+    for r in recs.values():
+        assert len(r.calls) == steps // LOCKSTEP_PUMP_STEPS > 0
+        assert all(block for _n, block in r.calls)
+        seen = [n for n, _b in r.calls]
+        assert seen == sorted(seen) and seen[0] > 0  # after cycles, with their frames queued

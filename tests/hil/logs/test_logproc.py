@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -188,6 +189,41 @@ def test_pump_never_blocks_on_a_full_pipe(tmp_path: Path) -> None:
         assert len(w._queue) == 1
     finally:
         os.kill(pid, signal.SIGCONT)
+    w.close()
+    assert w.dropped == 0
+    assert w.written["/can/valves/frames"] == n
+
+
+def test_blocking_pump_waits_for_a_full_pipe_and_loses_nothing(tmp_path: Path) -> None:
+    """``pump(block=True)`` (lockstep): a child that is behind slows the caller, nothing drops."""
+    path = tmp_path / "lockstep.mcap"
+    w = LogWriter(path, process=True, pumped=True, max_queue=1_000_000)
+    assert w._proc is not None
+    pid = w._proc._proc.pid
+    n = 0
+    os.kill(pid, signal.SIGSTOP)
+    resumed = threading.Timer(0.5, os.kill, (pid, signal.SIGCONT))
+    try:
+        for _ in range(200):  # fill the pipe with non-blocking pumps first
+            for _ in range(200):
+                w.log_frame("valves", n, 0x100, bytes([n % 256, 1, 2, 3]))
+                n += 1
+            w.pump()
+            if w._pending:
+                break
+        assert w._pending  # the pipe is full, a tail waits
+        for _ in range(3000):  # and more queued behind it
+            w.log_frame("valves", n, 0x100, bytes([n % 256, 1, 2, 3]))
+            n += 1
+        resumed.start()
+        t0 = time.monotonic()
+        w.pump(block=True)
+        waited = time.monotonic() - t0
+    finally:
+        resumed.cancel()
+        os.kill(pid, signal.SIGCONT)
+    assert waited > 0.3  # it waited for the stopped child
+    assert not w._pending and len(w._queue) == 0  # everything is in the pipe
     w.close()
     assert w.dropped == 0
     assert w.written["/can/valves/frames"] == n
