@@ -51,7 +51,9 @@ def _same(a: object, b: object) -> bool:
     return a == b
 
 
-def test_encoder_is_the_readable_form(valves_db, sensors_db, minimal_db) -> None:
+def test_encoder_is_the_readable_form(
+    valves_db: Database, sensors_db: Database, minimal_db: Database
+) -> None:
     rng = random.Random(7)
     layouts = _layouts(valves_db, sensors_db, minimal_db)
     assert any(lay.has_big_endian for lay in layouts)  # the Motorola path is exercised
@@ -68,7 +70,9 @@ def test_encoder_is_the_readable_form(valves_db, sensors_db, minimal_db) -> None
     assert n_none > 0  # out-of-range values were tried
 
 
-def test_decoder_is_the_readable_form(valves_db, sensors_db, minimal_db) -> None:
+def test_decoder_is_the_readable_form(
+    valves_db: Database, sensors_db: Database, minimal_db: Database
+) -> None:
     rng = random.Random(11)
     n_none = 0
     for lay in _layouts(valves_db, sensors_db, minimal_db):
@@ -87,7 +91,9 @@ def test_decoder_is_the_readable_form(valves_db, sensors_db, minimal_db) -> None
     assert n_none > 0  # out-of-range raw values were tried
 
 
-def test_decoder_matches_cantools(valves_db, sensors_db, minimal_db) -> None:
+def test_decoder_matches_cantools(
+    valves_db: Database, sensors_db: Database, minimal_db: Database
+) -> None:
     rng = random.Random(3)
     for db in (valves_db, sensors_db, minimal_db):
         for m in db.messages:
@@ -103,12 +109,12 @@ def test_decoder_matches_cantools(valves_db, sensors_db, minimal_db) -> None:
                 assert payload is not None
                 got = fast(payload)
                 ref = m.decode(bytes(payload), decode_choices=False)
-                assert got is not None
+                assert got is not None and isinstance(ref, dict)
                 for s in lay.signals:
                     assert got[s.name] == pytest.approx(ref[s.name], rel=1e-12, abs=1e-12)
 
 
-def test_crc_is_the_table_crc_and_cantools(valves_db, sensors_db) -> None:
+def test_crc_is_the_table_crc_and_cantools(valves_db: Database, sensors_db: Database) -> None:
     rng = random.Random(5)
     for lay in _layouts(valves_db, sensors_db):
         if lay.crc is None:
@@ -119,7 +125,7 @@ def test_crc_is_the_table_crc_and_cantools(valves_db, sensors_db) -> None:
             assert fast(data) == lay.crc(data) == reference_crc(data, lay.crc.data_id)
 
 
-def test_non_finite_numbers_are_not_compiled(minimal_db) -> None:
+def test_non_finite_numbers_are_not_compiled(minimal_db: Database) -> None:
     lay = message_layout(minimal_db, minimal_db.get_message_by_name("CMD"))
     sig = lay.signals[0]
     bad = MessageLayout(
