@@ -57,10 +57,10 @@ def main() -> None:
     n_frames = args.rounds * len(rounds[0])
     period_ns = 2_000_000
 
-    def ours() -> tuple[float, list[tuple[str, bytes]]]:
+    def ours() -> tuple[float, list[tuple[str, bytes | bytearray]]]:
         packers = {b: Packer(db) for b, db in dbs.items()}
         parsers = {b: Parser(db, names[b], loop_period_s=period_ns / 1e9) for b, db in dbs.items()}
-        payloads: list[tuple[str, bytes]] = []
+        payloads: list[tuple[str, bytes | bytearray]] = []
         t0 = time.perf_counter()
         for k, frames in enumerate(rounds):
             t_ns = k * period_ns
@@ -72,7 +72,7 @@ def main() -> None:
                 payloads.append((name, msg.data))
         return time.perf_counter() - t0, payloads
 
-    def theirs(payloads: list[tuple[str, bytes]]) -> tuple[float, int, int]:
+    def theirs(payloads: list[tuple[str, bytes | bytearray]]) -> tuple[float, int, int]:
         msgs = {n: dbs[b].get_message_by_name(n) for b in dbs for n in names[b]}
         # our CRC and counter values, so cantools encodes the very same payloads
         e2e = [{"CRC": p[0], "Counter": p[1] & 0x0F} for _, p in payloads]
@@ -106,7 +106,8 @@ def main() -> None:
             parsers[bus].update(msg, k * period_ns)
             st = parsers[bus].state(name)
             mine = st._values or {}
-            ref = dbs[bus].decode_message(msg.arbitration_id, msg.data, decode_choices=False)
+            ref = dbs[bus].decode_message(msg.arbitration_id, bytes(msg.data), decode_choices=False)
+            assert isinstance(ref, dict)
             value_diffs += sum(mine[s] != ref[s] for s in mine)
     us_ours = best_ours / n_frames * 1e6
     us_theirs = best_theirs / n_frames * 1e6
