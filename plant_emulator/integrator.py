@@ -8,6 +8,7 @@ hold), as the emulator does once per CAN cycle. See ``docs/model.md`` ("## Plant
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Final
 
 import numpy as np
@@ -152,6 +153,11 @@ def _check_legs(name: str, a: object, n: int) -> FloatArray:
     return arr
 
 
+def _check_duration(duration_s: float) -> None:
+    if not (math.isfinite(duration_s) and duration_s >= 0):
+        raise ConfigError(f"duration_s: must be finite and >= 0 s, got {duration_s!r}")
+
+
 def rk4_step(
     c: CylinderCoefficients, x: FloatArray, u_cmd: FloatArray, F_L: FloatArray, dt_s: float
 ) -> tuple[FloatArray, int]:
@@ -285,12 +291,59 @@ class Plant:
         """
         u = _check_legs("u_cmd", u_cmd, self.n_legs)
         f = _check_legs("F_L", F_L, self.n_legs)
-        if not (math.isfinite(duration_s) and duration_s >= 0):
-            raise ConfigError(f"duration_s: must be finite and >= 0 s, got {duration_s!r}")
-        steps = self._substeps(duration_s)
-        self.clamp_events += self._kernel.advance(self.x, u.tolist(), f.tolist(), steps)
-        self.t_s += duration_s
+        _check_duration(duration_s)
+        self._advance(u.tolist(), f.tolist(), duration_s)
         return self.x.copy()
+
+    def advance_lists(
+        self, u_cmd: Sequence[float], F_L: Sequence[float], duration_s: float
+    ) -> list[list[float]]:
+        """`advance` with the inputs as Python floats, returning the new state as rows.
+
+        The same integration as `advance` (which is built on it), for a caller that holds
+        its numbers as floats (the emulator's cycle): no array in or out, the finiteness
+        checked with one sum per input (finite only if every value is; the values one by one
+        only when it is not).
+
+        Parameters
+        ----------
+        u_cmd : sequence of float, length n_legs
+            Spool command, m (saturated at the spool limit).
+        F_L : sequence of float, length n_legs
+            Load force, N.
+        duration_s : float
+            Time to integrate, s (>= 0).
+
+        Returns
+        -------
+        list of n_legs lists of 6 floats
+            The new state, ``x.tolist()`` (new lists: later steps do not modify them).
+
+        Raises
+        ------
+        ConfigError
+            Wrong lengths, non-finite inputs or a negative duration.
+        """
+        n = self.n_legs
+        for name, values in (("u_cmd", u_cmd), ("F_L", F_L)):
+            if len(values) != n:
+                raise ConfigError(f"{name}: expected {n} values, got {len(values)}")
+            if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
+                raise ConfigError(f"{name}: must be finite, got {list(values)}")
+        _check_duration(duration_s)
+        return self._advance(u_cmd, F_L, duration_s)
+
+    def _advance(
+        self, u_cmd: Sequence[float], F_L: Sequence[float], duration_s: float
+    ) -> list[list[float]]:
+        """`advance` on checked inputs: `x` updated in place; the new state as rows."""
+        rows = self.x.tolist()
+        steps = self._substeps(duration_s)
+        if steps:
+            self.clamp_events += self._kernel.advance_rows(rows, u_cmd, F_L, steps)
+            self.x[:] = rows
+        self.t_s += duration_s
+        return rows
 
     def measurements(self) -> dict[str, FloatArray]:
         """What the sensors see, as copies.

@@ -137,9 +137,7 @@ class ScalarRk4:
     ) -> int:
         """RK4 substeps of lengths ``steps_s`` with ``u_cmd``, ``F_L`` held; clamp after each.
 
-        Pressures are clamped to ``[p_lo, p_hi]``, a ``"second_order"`` spool to
-        ``+/- spool_limit`` (its outward velocity zeroed); an ``"ideal"`` spool is
-        ``clip(u_cmd)`` with zero velocity (`integrator.rk4_step`).
+        `advance_rows` on ``x.tolist()``, written back to ``x`` once at the end.
 
         Parameters
         ----------
@@ -157,9 +155,43 @@ class ScalarRk4:
         """
         if not steps_s:
             return 0
+        rows = x.tolist()
+        n_clamped = self.advance_rows(rows, u_cmd, F_L, steps_s)
+        x[:] = rows
+        return n_clamped
+
+    def advance_rows(
+        self,
+        rows: list[list[float]],
+        u_cmd: Sequence[float],
+        F_L: Sequence[float],
+        steps_s: Sequence[float],
+    ) -> int:
+        """`advance` on the state as rows of Python floats, each row replaced by a new list.
+
+        Pressures are clamped to ``[p_lo, p_hi]``, a ``"second_order"`` spool to
+        ``+/- spool_limit`` (its outward velocity zeroed); an ``"ideal"`` spool is
+        ``clip(u_cmd)`` with zero velocity (`integrator.rk4_step`).
+
+        Parameters
+        ----------
+        rows : list of n lists of 6 floats
+            State, leg by leg in the columns of `hydraulics.STATE_NAMES`; ``rows[i]`` is
+            replaced by the new state of leg ``i`` (the old row lists are not modified).
+        u_cmd, F_L : sequence of float, length n
+            Spool commands (m) and load forces (N), finite.
+        steps_s : sequence of float
+            Substep lengths, s (none: ``rows`` is left as it is).
+
+        Returns
+        -------
+        int
+            Number of state values that were clamped.
+        """
+        if not steps_s:
+            return 0
         lim, p_lo, p_hi, ideal = self.spool_limit, self.p_lo, self.p_hi, self.ideal
         n_clamped = 0
-        rows = x.tolist()
         for i, (y, v, p1, p2, xv, xd) in enumerate(rows):
             u = u_cmd[i]
             u = lim if u > lim else -lim if u < -lim else u
@@ -189,5 +221,4 @@ class ScalarRk4:
                     p1, p2, xv, xd, n = self.clamp(p1, p2, xv, xd)
                     n_clamped += n
             rows[i] = [y, v, p1, p2, xv, xd]
-        x[:] = rows
         return n_clamped

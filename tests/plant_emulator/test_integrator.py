@@ -436,3 +436,45 @@ def test_advance_rejects_bad_inputs() -> None:
         rk4_step(plant.c, plant.x, np.zeros(4), np.zeros(4), 0.0)
     with pytest.raises(ConfigError, match=r"x: expected shape"):
         rk4_step(plant.c, plant.x[:, :4], np.zeros(4), np.zeros(4), 1e-4)
+
+
+@pytest.mark.parametrize(("volume_model", "spool_model"), MODELS)
+def test_advance_lists_is_advance_bit_for_bit(
+    volume_model: VolumeModel, spool_model: SpoolModel
+) -> None:
+    """The list form: same state, time and clamp count as `advance`, its rows new lists."""
+    rig = variant(volume_model=volume_model, spool_model=spool_model)
+    a = Plant(rig, n_legs=3, y0=np.array([0.0, 1.0, -1.0]))
+    b = Plant(rig, n_legs=3, y0=np.array([0.0, 1.0, -1.0]))
+    lim = rig.valve.spool_limit
+    x_obj = b.x
+    for k, T in enumerate([2e-3, 2e-3, 0.7e-3, 0.0, 3.1e-3] * 4):
+        u = np.array([1.5 * lim, -lim * math.sin(k), 0.3 * lim])  # one beyond the limit
+        F = np.array([100.0 * k, -4000.0, 6000.0 * math.cos(k)])
+        want = a.advance(u, F, T)
+        rows = b.advance_lists(u.tolist(), tuple(F.tolist()), T)
+        np.testing.assert_array_equal(np.array(rows), want)
+        np.testing.assert_array_equal(b.x, want)
+        assert (b.t_s, b.clamp_events) == (a.t_s, a.clamp_events)
+        rows[0][0] = math.nan  # the caller's lists: the plant's state is its own
+        assert math.isfinite(b.x[0, 0])
+    assert b.x is x_obj
+
+
+def test_advance_lists_rejects_bad_inputs() -> None:
+    plant = Plant(load_rig())
+    before = plant.x.copy()
+    with pytest.raises(ConfigError, match=r"u_cmd: expected 4 values, got 3"):
+        plant.advance_lists([0.0] * 3, [0.0] * 4, 1e-3)
+    with pytest.raises(ConfigError, match=r"F_L: expected 4 values, got 5"):
+        plant.advance_lists([0.0] * 4, [0.0] * 5, 1e-3)
+    for bad in (math.nan, math.inf, -math.inf):
+        with pytest.raises(ConfigError, match="u_cmd: must be finite"):
+            plant.advance_lists([0.0, bad, 0.0, 0.0], [0.0] * 4, 1e-3)
+        with pytest.raises(ConfigError, match="F_L: must be finite"):
+            plant.advance_lists([0.0] * 4, [0.0, 0.0, 0.0, bad], 1e-3)
+    with pytest.raises(ConfigError, match="duration_s"):
+        plant.advance_lists([0.0] * 4, [0.0] * 4, -1e-3)
+    np.testing.assert_array_equal(plant.x, before)
+    # finite values whose sum overflows are accepted (the sum is only the fast path)
+    plant.advance_lists([0.0] * 4, [1e308, 1e308, 0.0, 0.0], 0.0)

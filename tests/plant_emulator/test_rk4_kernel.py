@@ -121,3 +121,26 @@ def test_scalar_advance_without_steps_leaves_the_state() -> None:
     before = x.copy()
     assert ScalarRk4(c, *pressure_bounds(c)).advance(x, u.tolist(), F.tolist(), []) == 0
     np.testing.assert_array_equal(x, before)
+
+
+@pytest.mark.parametrize(("volume_model", "spool_model"), MODELS)
+def test_advance_rows_is_advance_on_the_rows(
+    volume_model: VolumeModel, spool_model: SpoolModel
+) -> None:
+    """Bit for bit the array form; the rows are replaced, the old row lists left alone."""
+    c = _coefficients(volume_model, spool_model)
+    x, u, F = _states(c, 32)
+    h = stable_step(c)
+    steps = [h, h, 0.3 * h]
+    kernel = ScalarRk4(c, *pressure_bounds(c))
+    want = x.copy()
+    n_want = kernel.advance(want, u.tolist(), F.tolist(), steps)
+    rows = x.tolist()
+    old = [list(r) for r in rows]
+    held = list(rows)
+    n_got = kernel.advance_rows(rows, u.tolist(), F.tolist(), steps)
+    assert n_got == n_want > 0
+    np.testing.assert_array_equal(np.array(rows), want)
+    assert held == old  # the row lists given in are not written to
+    assert kernel.advance_rows(rows, u.tolist(), F.tolist(), []) == 0
+    np.testing.assert_array_equal(np.array(rows), want)
