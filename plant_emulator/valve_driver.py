@@ -48,18 +48,26 @@ class ValveMode(IntEnum):
     HOLD = 2
 
 
-@dataclass(frozen=True, slots=True)
+# ValveCommand and DriverState are values: nothing modifies one after it is built (driver_step
+# returns a new state). They are not frozen only because the emulator builds 8 of them per
+# 2 ms cycle and a frozen dataclass's __init__ costs ~3x a plain one (object.__setattr__).
+
+
+@dataclass(slots=True)
 class ValveCommand:
-    """A command frame that passed every check (physical values)."""
+    """A command frame that passed every check (physical values); not modified once built."""
 
     setpoint: float
     enable: bool
     mode: ValveMode
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class DriverState:
-    """State of one valve driver; ``last_cmd_ns`` is when the last valid command arrived."""
+    """State of one valve driver; ``last_cmd_ns`` is when the last valid command arrived.
+
+    Not modified once built: `driver_step` returns a new one.
+    """
 
     state: ValveState = ValveState.INIT
     fault: ValveFault = ValveFault.NONE

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from plant_emulator.valve_driver import (
     DriverState,
     ValveCommand,
@@ -55,3 +57,18 @@ def test_disable_and_hold_null_the_spool() -> None:
     off = ValveCommand(2e-3, enable=False, mode=ValveMode.SPOOL_POSITION)
     s3, target = driver_step(s, off, MS, WD)
     assert (s3.state, target) == (ValveState.DISABLED, 0.0)
+
+
+def test_driver_step_leaves_its_inputs_as_they_were() -> None:
+    """States and commands are values (not frozen, for speed): a step builds a new state."""
+    ack = ValveCommand(0.0, enable=False, mode=ValveMode.DISABLED)
+    # INIT -> DISABLED -> ENABLED -> ENABLED -> FAULT -> FAULT -> DISABLED
+    steps = [(0, None), (MS, RUN), (2 * MS, None), (WD + 3 * MS, None), (WD + 4 * MS, RUN)]
+    s = DriverState()
+    for t_ns, cmd in [*steps, (WD + 5 * MS, ack)]:
+        s_copy, cmd_copy = replace(s), None if cmd is None else replace(cmd)
+        new, _ = driver_step(s, cmd, t_ns, WD)
+        assert new is not s
+        assert s == s_copy and cmd == cmd_copy
+        s = new
+    assert s.state is ValveState.DISABLED
