@@ -122,10 +122,15 @@ class EmulatorNode:
         self.hb_every = self._every(hb.cycle_time)
         self.estop_every = self._every(self.db["sensors"].get_message_by_name("ESTOP").cycle_time)
         legs = scenario.legs[: self.n]
-        # the legs' load sinusoids as arrays: `Sinusoid.value` of all legs in one evaluation
-        self.load_amplitude, self.load_omega, self.load_phase, self.load_offset = (
-            np.array([getattr(leg.load, name) for leg in legs])
-            for name in ("amplitude", "omega_rad_s", "phase_rad", "offset")
+        #: the legs' load sinusoids (amplitude, omega, phase, offset) as floats, leg by leg
+        self.load_sinusoids = tuple(
+            (
+                float(leg.load.amplitude),
+                float(leg.load.omega_rad_s),
+                float(leg.load.phase_rad),
+                float(leg.load.offset),
+            )
+            for leg in legs
         )
         y0 = np.array([float(leg.reference.value(0.0)) for leg in legs])
         F0 = np.array([float(leg.load.value(0.0)) for leg in legs])
@@ -136,15 +141,17 @@ class EmulatorNode:
             self.platform = PlatformParams() if scenario.task is None else scenario.task.platform
             self.plant = CoupledPlant(rig, self.platform)
         self.internal_force_max_n = 0.0
-        self.F_rest = F0
+        self.F_rest: list[float] = F0.tolist()
         self.load_t0_ns: int | None = None  # scenario time zero (the controller's RUNNING)
         self.supply_factor = 1.0
         self.spool_limit = rig.valve.spool_limit
         self.drivers = [DriverState() for _ in range(self.n)]
         self.pending: list[ValveCommand | None] = [None] * self.n
-        self.targets = np.zeros(self.n)
+        #: the drivers' spool targets of the last step, m (a new list each step)
+        self.spool_targets: list[float] = [0.0] * self.n
         delay = cfg.loop.transport_delay if self.lockstep else 0
-        self.in_flight: deque[np.ndarray] = deque(np.zeros(self.n) for _ in range(delay))
+        #: the targets on their way to the valves (lockstep's transport delay), oldest first
+        self.in_flight: deque[list[float]] = deque([0.0] * self.n for _ in range(delay))
         self.watchdog_ns = round(cfg.timeouts.valve_watchdog * 1e9)
         self.n_steps = round(scenario.duration_s / self.period_s)
         # a real sensor saturates at the end of its range rather than sending garbage
@@ -167,6 +174,11 @@ class EmulatorNode:
         self.trips: list[dict[str, Any]] = []
         self.safe_since_step: int | None = None
         self.allowance_steps = round((STARTUP_ALLOWANCE_S + 5.0) / self.period_s)
+
+    @property
+    def targets(self) -> np.ndarray:
+        """The drivers' spool targets of the last step, m, shape (n_legs,) (a copy)."""
+        return np.array(self.spool_targets)
 
     def _every(self, cycle_time_ms: int | None) -> int:
         if not cycle_time_ms:
@@ -227,9 +239,8 @@ class EmulatorNode:
         self.step_k = step
         for text in self.faults.changes(t_ns):
             self.rec.event(t_ns, "WARNING", "fault", text)
-        if step > 0:
-            self._update(t_ns)
-        self._write(step, t_ns)
+        rows = self._update(t_ns) if step > 0 else self.plant.x.tolist()
+        self._write(step, t_ns, rows)
         self.counters.steps = step + 1
 
     def finished(self) -> bool:
@@ -278,14 +289,20 @@ class EmulatorNode:
             f"valve {i + 1}: {before.name} -> {after.state.name} ({after.fault.name})",
         )
 
-    def _update(self, t_ns: int) -> None:
-        self.targets[:] = self._drive(t_ns)
-        targets = self.faults.valve_targets(t_ns, self.targets, self.spool_limit)
-        factor = self.faults.supply_factor(t_ns - self.period_ns)  # over [t_(k-1), t_k]
-        if factor != self.supply_factor:
-            self._set_supply(factor)
+    def _update(self, t_ns: int) -> list[list[float]]:
+        """Drivers, faults and plant over ``[t_(k-1), t_k]``; the new state as rows.
+
+        On Python floats: every list built here is new and never modified afterwards (the
+        truth record queued for the log keeps its numbers).
+        """
+        self.spool_targets = targets = self._drive(t_ns)
+        if self.tampering:  # else no fault: the targets as they are, the supply unchanged
+            targets = self.faults.valve_targets(t_ns, np.array(targets), self.spool_limit).tolist()
+            factor = self.faults.supply_factor(t_ns - self.period_ns)  # over [t_(k-1), t_k]
+            if factor != self.supply_factor:
+                self._set_supply(factor)
         if self.in_flight:
-            self.in_flight.append(targets.copy())
+            self.in_flight.append(targets)
             applied = self.in_flight.popleft()
         else:
             applied = targets
@@ -294,16 +311,18 @@ class EmulatorNode:
         else:
             t_mid = (t_ns - self.period_ns / 2 - self.load_t0_ns) / 1e9
             F_L = self.load_forces(t_mid)
+        plant = self.plant
         extra: dict[str, Any] = {}
-        if isinstance(self.plant, CoupledPlant):  # the load is the platform's reaction
-            self.plant.advance(applied, self.period_s)
-            F_L = self.plant.leg_forces()
-            extra = coupled_truth(self.plant)
+        if isinstance(plant, CoupledPlant):  # the load is the platform's reaction
+            plant.advance(np.array(applied), self.period_s)
+            F_L = plant.leg_forces().tolist()
+            extra = coupled_truth(plant)
             self.internal_force_max_n = max(self.internal_force_max_n, abs(extra["internal_force"]))
+            rows = plant.x.tolist()
         else:
-            self.plant.advance(applied, F_L, self.period_s)
-        self.counters.clamp_events = self.plant.clamp_events
-        y, ydot, p1, p2, xv, _ = self.plant.x.T.tolist()
+            rows = plant.advance_lists(applied, F_L, self.period_s)
+        self.counters.clamp_events = plant.clamp_events
+        y, ydot, p1, p2, xv, _ = plant.x.T.tolist()
         self.rec.record(
             TRUTH_TOPIC,
             t_ns,
@@ -314,17 +333,22 @@ class EmulatorNode:
                 "p1": p1,
                 "p2": p2,
                 "xv": xv,
-                "F_L": F_L.tolist(),
-                "spool_target": self.targets.tolist(),
+                "F_L": F_L,
+                "spool_target": self.spool_targets,
                 "valve_state": [d.state.name for d in self.drivers],
                 **extra,
             },
         )
+        return rows
 
-    def load_forces(self, t_s: float) -> np.ndarray:
-        """The legs' load forces at scenario time ``t_s``, N: each ``leg.load.value(t_s)``."""
-        s: np.ndarray = self.load_amplitude * np.sin(self.load_omega * t_s + self.load_phase)
-        return s + self.load_offset
+    def load_forces(self, t_s: float) -> list[float]:
+        """The legs' load forces at scenario time ``t_s``, N: each ``leg.load.value(t_s)``.
+
+        ``amplitude sin(omega t + phase) + offset`` leg by leg with `math.sin` (the same
+        operations as `Sinusoid.value` on floats).
+        """
+        sin = math.sin
+        return [a * sin(w * t_s + ph) + off for a, w, ph, off in self.load_sinusoids]
 
     def _set_supply(self, factor: float) -> None:
         """Rebuild the plant with ``factor`` times the rig's supply pressure (fault ``supply``).
@@ -359,14 +383,15 @@ class EmulatorNode:
         self.rec.frame(bus, msg, t_ns, tx=True)
         self.counters.frames_sent += 1
 
-    def _write(self, step: int, t_ns: int) -> None:
-        for bus, msg in self.faults.extra_frames(t_ns, self.period_ns):  # bus flood
-            self._put(bus, msg, t_ns)
-        x = self.plant.x
+    def _write(self, step: int, t_ns: int, rows: list[list[float]]) -> None:
+        """The status and sensor frames of the state ``rows`` (`Plant.x` as lists) at ``t_ns``."""
+        if self.tampering:
+            for bus, msg in self.faults.extra_frames(t_ns, self.period_ns):  # bus flood
+                self._put(bus, msg, t_ns)
         to_pct = 100.0 / self.spool_limit
         send = self._send
-        for name, d, xv in zip(self.status_names, self.drivers, x[:, 4].tolist(), strict=True):
-            spool_pct = min(max(xv * to_pct, -100.0), 100.0)
+        for name, d, row in zip(self.status_names, self.drivers, rows, strict=True):
+            spool_pct = min(max(row[4] * to_pct, -100.0), 100.0)
             values = {"SpoolActual": spool_pct, "State": int(d.state), "FaultCode": int(d.fault)}
             send("valves", name, values, t_ns)
         if step % self.estop_every == 0:
@@ -376,8 +401,12 @@ class EmulatorNode:
         # each reading clipped to its signal's DBC range: np.clip(meas, lows, highs) leg
         # by leg in floats (same values, NaN included, without numpy's per-call overhead)
         (ylo, vlo, p1lo, p2lo), (yhi, vhi, p1hi, p2hi) = self.meas_bounds
-        meas = self.faults.measurements(t_ns, x[:, :4]).tolist()
-        for (pos, pres), (y, ydot, p1, p2) in zip(self.sensor_names, meas, strict=True):
+        if self.tampering:  # stuck, drift, noise
+            meas = self.faults.measurements(t_ns, self.plant.x[:, :4]).tolist()
+        else:
+            meas = rows
+        for (pos, pres), m in zip(self.sensor_names, meas, strict=True):
+            y, ydot, p1, p2 = m[0], m[1], m[2], m[3]
             position, velocity = min(max(y, ylo), yhi), min(max(ydot, vlo), vhi)
             send("sensors", pos, {"Position": position, "Velocity": velocity, "Status": 0}, t_ns)
             p1, p2 = min(max(p1, p1lo), p1hi), min(max(p2, p2lo), p2hi)

@@ -52,6 +52,25 @@ def test_load_forces_are_each_legs_sinusoid() -> None:
             np.testing.assert_allclose(node.load_forces(t_s), want, rtol=1e-15, atol=1e-12)
 
 
+def test_load_forces_are_the_array_form_bit_for_bit() -> None:
+    """math.sin per leg = numpy's sin on the legs' array (the node's former form) at the mid
+    times of every cycle of the paper run, for a few scenario time zeros."""
+    scenario = load_scenario("paper", RIG.n_legs, 40.0)
+    loads = [leg.load for leg in scenario.legs]
+    amp, omega, phase, offset = (
+        np.array([getattr(f, name) for f in loads])
+        for name in ("amplitude", "omega_rad_s", "phase_rad", "offset")
+    )
+    period_ns = CFG.loop.period_ns
+    with _node(scenario) as (node, _):
+        for t0_ns in (0, 3 * period_ns, 1_234_567_890):
+            for k in range(1, round(40.0e9 / period_ns) + 1, 7):
+                t_s = (k * period_ns - period_ns / 2 - t0_ns) / 1e9
+                want = amp * np.sin(omega * t_s + phase) + offset
+                got = np.array(node.load_forces(t_s))
+                assert got.tobytes() == want.tobytes(), t_s
+
+
 def test_frames_carry_the_state_saturated_at_the_signal_ranges() -> None:
     with _node(load_scenario("paper", RIG.n_legs, 1.0)) as (node, peer):
         lim = RIG.valve.spool_limit
