@@ -51,6 +51,8 @@ RUNNING = 3  # CTRL_HEARTBEAT State
 SAFE = 4
 VALVE_MODES = tuple(ValveMode)
 """`ValveMode` by value (the parser's range check keeps ``Mode`` within its value table)."""
+VALVE_STATE_NAMES = tuple(s.name for s in ValveState)
+"""`ValveState` names by value (0..4), for ``/emulator/truth`` (cheaper than ``.name``)."""
 
 
 @dataclass
@@ -237,8 +239,9 @@ class EmulatorNode:
     def cycle(self, step: int, t_ns: int) -> None:
         """Drivers, plant over the last period, then the sensor and status frames."""
         self.step_k = step
-        for text in self.faults.changes(t_ns):
-            self.rec.event(t_ns, "WARNING", "fault", text)
+        if self.tampering:  # else no fault is planned: none starts or ends
+            for text in self.faults.changes(t_ns):
+                self.rec.event(t_ns, "WARNING", "fault", text)
         rows = self._update(t_ns) if step > 0 else self.plant.x.tolist()
         self._write(step, t_ns, rows)
         self.counters.steps = step + 1
@@ -335,7 +338,7 @@ class EmulatorNode:
                 "xv": xv,
                 "F_L": F_L,
                 "spool_target": self.spool_targets,
-                "valve_state": [d.state.name for d in self.drivers],
+                "valve_state": [VALVE_STATE_NAMES[d.state] for d in self.drivers],
                 **extra,
             },
         )
@@ -371,12 +374,20 @@ class EmulatorNode:
 
     # -- write ------------------------------------------------------------------------------
     def _send(self, bus: str, name: str, values: Mapping[str, Any], t_ns: int) -> None:
+        """Pack message ``name`` and put it on ``bus`` as the faults let it (`FaultPlan.tamper`)."""
         msg = self.packer[bus].pack(name, values, t_ns)
         if not self.tampering:
             self._put(bus, msg, t_ns)
             return
         for out in self.faults.tamper(bus, name, msg, t_ns):  # none if dropped or held
             self._put(bus, out, t_ns)
+
+    def _send_plain(self, bus: str, name: str, values: Mapping[str, Any], t_ns: int) -> None:
+        """`_send` without faults planned: the frame goes out as packed (`_put` inlined)."""
+        msg = self.packer[bus].pack(name, values, t_ns)
+        self.buses[bus].send(msg)
+        self.rec.frame(bus, msg, t_ns, tx=True)
+        self.counters.frames_sent += 1
 
     def _put(self, bus: str, msg: can.Message, t_ns: int) -> None:
         self.buses[bus].send(msg)
@@ -389,7 +400,7 @@ class EmulatorNode:
             for bus, msg in self.faults.extra_frames(t_ns, self.period_ns):  # bus flood
                 self._put(bus, msg, t_ns)
         to_pct = 100.0 / self.spool_limit
-        send = self._send
+        send = self._send if self.tampering else self._send_plain
         for name, d, row in zip(self.status_names, self.drivers, rows, strict=True):
             spool_pct = min(max(row[4] * to_pct, -100.0), 100.0)
             values = {"SpoolActual": spool_pct, "State": int(d.state), "FaultCode": int(d.fault)}
