@@ -48,10 +48,12 @@ class ScalarRk4:
         else:
             xi1, xi2 = c.V01 / c.E + c.hose1, c.V02 / c.E + c.hose2
         w = c.omega_v
-        self._k = (
+        self._rates = _rates_factory(
             (c.A6, c.A7, c.k_f, c.M_a, c.Ci, c.Ce, c.p_0, c.p_s),
             (c.k5, c.k6, c.dp_reg * c.dp_reg, c.spool_limit, w * w, 2.0 * c.zeta_v * w),
             (xi1, xi2, c.A6 / c.E, c.A7 / c.E, half),
+            self.ideal,
+            self.stroke,
         )
 
     def rates(self, u_sat: float, F_L: float) -> LegRates:
@@ -69,39 +71,7 @@ class ScalarRk4:
         callable
             ``f(*state) -> d(state)/dt``, both in the columns of `hydraulics.STATE_NAMES`.
         """
-        (A6, A7, k_f, M_a, Ci, Ce, p_0, p_s), spool, volumes = self._k
-        k5, k6, r2, lim, w2, zw2 = spool
-        xi1, xi2, slope1, slope2, half = volumes
-        ideal, stroke = self.ideal, self.stroke
-
-        def f(y: float, v: float, p1: float, p2: float, xv: float, xd: float) -> LegState:
-            if ideal:  # the flows see clip(u_cmd); the spool columns stay put
-                xc, dxv, dxd = u_sat, 0.0, 0.0
-            else:
-                xc = lim if xv > lim else -lim if xv < -lim else xv
-                dxv, dxd = xd, w2 * (u_sat - xv) - zw2 * xd
-            if xc >= 0.0:  # eqs. (1)-(2): the edges open by the sign of the spool
-                d5, d6 = p_s - p1, p2 - p_0
-            else:
-                d5, d6 = p1 - p_0, p_s - p2
-            q5 = k5 * xc * (d5 * (d5 * d5 + r2) ** -0.25)  # hydraulics.regularised_sqrt
-            q6 = k6 * xc * (d6 * (d6 * d6 + r2) ** -0.25)
-            if stroke:
-                yc = half if y > half else -half if y < -half else y
-                x1, x2 = xi1 + slope1 * yc, xi2 - slope2 * yc
-            else:
-                x1, x2 = xi1, xi2
-            leak_i = Ci * (p1 - p2)
-            return (
-                v,
-                (A6 * p1 - A7 * p2 - k_f * v - F_L) / M_a,  # eq. (5)
-                (q5 - A6 * v - leak_i - Ce * (p1 - p_0)) / x1,  # eq. (3)
-                (A7 * v + leak_i - Ce * (p2 - p_0) - q6) / x2,  # eq. (4)
-                dxv,
-                dxd,
-            )
-
-        return f
+        return self._rates(u_sat, F_L)
 
     def clamp(
         self, p1: float, p2: float, xv: float, xd: float
@@ -191,13 +161,14 @@ class ScalarRk4:
         if not steps_s:
             return 0
         lim, p_lo, p_hi, ideal = self.spool_limit, self.p_lo, self.p_hi, self.ideal
+        rates = self._rates
         n_clamped = 0
         for i, (y, v, p1, p2, xv, xd) in enumerate(rows):
             u = u_cmd[i]
             u = lim if u > lim else -lim if u < -lim else u
             if ideal:
                 xv, xd = u, 0.0
-            f = self.rates(u, F_L[i])
+            f = rates(u, F_L[i])
             for h in steps_s:
                 hh = 0.5 * h
                 a0, a1, a2, a3, a4, a5 = f(y, v, p1, p2, xv, xd)
@@ -222,3 +193,53 @@ class ScalarRk4:
                     n_clamped += n
             rows[i] = [y, v, p1, p2, xv, xd]
         return n_clamped
+
+
+def _rates_factory(
+    constants: tuple[float, float, float, float, float, float, float, float],
+    spool: tuple[float, float, float, float, float, float],
+    volumes: tuple[float, float, float, float, float],
+    ideal: bool,
+    stroke: bool,
+) -> Callable[[float, float], LegRates]:
+    """`ScalarRk4.rates` with the rig's constants bound once: a call builds only ``f``.
+
+    ``constants`` are ``(A6, A7, k_f, M_a, Ci, Ce, p_0, p_s)``, ``spool``
+    ``(k5, k6, dp_reg**2, spool_limit, omega_v**2, 2 zeta_v omega_v)``, ``volumes``
+    ``(xi1, xi2, A6/E, A7/E, stroke/2)`` (the compliances at mid-stroke and their slopes).
+    """
+    A6, A7, k_f, M_a, Ci, Ce, p_0, p_s = constants
+    k5, k6, r2, lim, w2, zw2 = spool
+    xi1, xi2, slope1, slope2, half = volumes
+
+    def rates(u_sat: float, F_L: float) -> LegRates:
+        def f(y: float, v: float, p1: float, p2: float, xv: float, xd: float) -> LegState:
+            if ideal:  # the flows see clip(u_cmd); the spool columns stay put
+                xc, dxv, dxd = u_sat, 0.0, 0.0
+            else:
+                xc = lim if xv > lim else -lim if xv < -lim else xv
+                dxv, dxd = xd, w2 * (u_sat - xv) - zw2 * xd
+            if xc >= 0.0:  # eqs. (1)-(2): the edges open by the sign of the spool
+                d5, d6 = p_s - p1, p2 - p_0
+            else:
+                d5, d6 = p1 - p_0, p_s - p2
+            q5 = k5 * xc * (d5 * (d5 * d5 + r2) ** -0.25)  # hydraulics.regularised_sqrt
+            q6 = k6 * xc * (d6 * (d6 * d6 + r2) ** -0.25)
+            if stroke:
+                yc = half if y > half else -half if y < -half else y
+                x1, x2 = xi1 + slope1 * yc, xi2 - slope2 * yc
+            else:
+                x1, x2 = xi1, xi2
+            leak_i = Ci * (p1 - p2)
+            return (
+                v,
+                (A6 * p1 - A7 * p2 - k_f * v - F_L) / M_a,  # eq. (5)
+                (q5 - A6 * v - leak_i - Ce * (p1 - p_0)) / x1,  # eq. (3)
+                (A7 * v + leak_i - Ce * (p2 - p_0) - q6) / x2,  # eq. (4)
+                dxv,
+                dxd,
+            )
+
+        return f
+
+    return rates
