@@ -10,8 +10,9 @@ One cycle at step ``k`` (time ``t_k = k T``), the emulator's read -> update -> w
 1. read: the valve commands received since the last step go through the parser's checks
    (E2E, counter, range); only frames that pass reach the valve drivers;
 2. update: drivers step at ``t_k``; the plant advances over ``[t_(k-1), t_k]`` with the spool
-   targets (in lockstep, ``transport_delay`` steps late: the same one-sample delay as the
-   offline simulation) and the scenario's load force at the middle of the interval, in
+   targets ``transport_delay`` steps late (default 1: the same one-sample delay as the
+   offline simulation and the controller's delay compensation) and the scenario's load force
+   at the middle of the interval, in
    scenario time: zero is the cycle whose heartbeat first said ``State = RUNNING`` (before
    that the load is its value at rest);
 3. write: sensor frames of the state at ``t_k`` and the valves' status.
@@ -151,8 +152,14 @@ class EmulatorNode:
         self.pending: list[ValveCommand | None] = [None] * self.n
         #: the drivers' spool targets of the last step, m (a new list each step)
         self.spool_targets: list[float] = [0.0] * self.n
-        delay = cfg.loop.transport_delay if self.lockstep else 0
-        #: the targets on their way to the valves (lockstep's transport delay), oldest first
+        # in both timing modes: a command received during [t_(k-1), t_k] was computed from the
+        # sensor frames of t_(k-1) and (delay 1) acts from t_k on, as on the paper's rig and in
+        # the offline simulation; applying it over [t_(k-1), t_k] would leave out the time the
+        # controller and the bus took, and the plant would have no delay while the controller
+        # compensates one sample (real-time tracking was then 4x worse than lockstep's after
+        # the start-up transient)
+        delay = cfg.loop.transport_delay
+        #: the targets on their way to the valves (the transport delay), oldest first
         self.in_flight: deque[list[float]] = deque([0.0] * self.n for _ in range(delay))
         self.watchdog_ns = round(cfg.timeouts.valve_watchdog * 1e9)
         self.n_steps = round(scenario.duration_s / self.period_s)

@@ -255,3 +255,43 @@ def test_lockstep_in_one_process_pumps_the_logs_blocking_every_few_steps() -> No
         assert all(block for _n, block in r.calls)
         seen = [n for n, _b in r.calls]
         assert seen == sorted(seen) and seen[0] > 0  # after cycles, with their frames queued
+
+
+@pytest.mark.slow
+def test_real_time_tracks_like_lockstep_with_the_same_command_delay() -> None:
+    """Both timing modes give the plant the same one-sample command delay.
+
+    The real-time loop of `hil.session.serve_both` on a `ManualClock` (no wall time, no
+    overruns) against lockstep (`hil.session._alternate`): the tracking error of the paper
+    run over its last second (after the start-up transient) agrees. With the delay in
+    lockstep only, real time was 4x worse there (the plant had no delay while the controller
+    compensates one sample).
+    """
+    from controller.node import TrackingStats
+    from hil.can.membus import MemoryNetwork
+    from hil.runtime.clock import ManualClock
+    from hil.runtime.ratekeeper import Ratekeeper
+    from hil.runtime.stats import TimingStats
+    from hil.session import _alternate, memory_buses, serve_both
+
+    duration = 12.0  # past the start-up transient of the paper's reference (~10 s)
+    scenario = load_scenario("paper", RIG.n_legs, duration)
+    late: dict[str, float] = {}
+    for mode in ("lockstep", "realtime"):
+        cfg = with_changes(NodeConfig(), loop={"mode": mode}, scenario={"duration": duration})
+        net = MemoryNetwork()
+        emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+        ctl = ControllerNode(
+            RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG, scenario)
+        )
+        ctl.tracking = TrackingStats(RIG.n_legs, window_s=1.0)
+        period = cfg.loop.period_ns
+        if mode == "lockstep":
+            _alternate(emu, ctl, period, None)
+        else:
+            rk = Ratekeeper(period, ManualClock(), catch_up=True)
+            serve_both(emu, ctl, period, rk, TimingStats())
+        assert (ctl.mode, ctl.fault) == (Mode.SAFE, Fault.NONE)
+        windows = ctl.tracking.summary()["max_abs_error_per_window_m"]
+        late[mode] = max(windows["11-12"])
+    assert late["realtime"] == pytest.approx(late["lockstep"], rel=0.1)
