@@ -39,6 +39,7 @@ bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_jitter.py --duration $(BENCH_JITTER_S) --freeze-gc
 	$(PY) benchmarks/bench_emulator.py
 	$(PY) benchmarks/bench_scenario.py
+	$(PY) benchmarks/bench_pump.py
 	$(PY) benchmarks/bench_mcap_write.py
 	$(PY) benchmarks/bench_host.py
 
