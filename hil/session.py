@@ -39,7 +39,8 @@ from plant_emulator.faults import FaultPlan
 from plant_emulator.node import EmulatorNode
 
 #: Lockstep steps between two hand-overs of the logs to their writer processes (`_alternate`;
-#: of 1, 5, 10, 25 and 100, 10 was the fastest for 10 s paper runs; docs/performance.md).
+#: `benchmarks/bench_pump.py`: every 5, 10 or 25 steps equally fast, every step as slow as
+#: forwarding threads; docs/performance.md).
 LOCKSTEP_PUMP_STEPS = 10
 
 
@@ -331,8 +332,8 @@ def _alternate(
 
     Every `LOCKSTEP_PUMP_STEPS` steps the logs' ``pump(block=True)`` hands what both nodes
     queued to the writer processes: lossless (a writer that falls behind slows the run), and
-    without a forwarding thread taking the GIL between the cycles (measured: 15-20 % of the
-    wall time of a logged run, docs/performance.md).
+    without a forwarding thread taking the GIL between the cycles (`benchmarks/bench_pump.py`:
+    12-18 % of the wall time of a logged run, docs/performance.md).
     """
     stats = LoopStats()
     step = 0
