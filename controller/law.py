@@ -62,7 +62,8 @@ from controller.design import (
     triple_integrator,
 )
 from controller.discrete import DiscreteServoDesign, discrete_servo_lqr, naive_discrete
-from controller.law_kernel import KernelOut, LawKernel, Rows, Values, compile_law, state_widths
+from controller.law_coefficients import compile_law, state_widths
+from controller.law_kernel import KernelOut, LawKernel, Rows, Values
 from controller.linearization import (
     LinearizationModel,
     coordinates,
@@ -166,11 +167,12 @@ class ControllerParams:
         command acts on (`predict`), cancelling only the nonlinear remainder there (the
         ``"discrete"`` design); False: eq. (12) at the measured state (``"naive"``).
     kernel : LawKernel
-        The law compiled for these parameters (`law_kernel.compile_law`), built on
-        construction (also by `dataclasses.replace`); not an argument.
+        The law built for these parameters (`law_coefficients.compile_law`: a
+        `law_kernel.LawKernel` of their plain numbers), on construction (also by
+        `dataclasses.replace`); not an argument.
     state_widths : tuple of 4 int
         Widths of ``z_c``, ``w_buf``, ``u_hist``, ``spool`` in the state
-        (`law_kernel.state_widths`), also set on construction.
+        (`law_coefficients.state_widths`), also set on construction.
     """
 
     model: LinearizationModel
@@ -189,7 +191,8 @@ class ControllerParams:
         object.__setattr__(self, "state_widths", state_widths(self))
 
     def __reduce__(self) -> tuple[type[ControllerParams], tuple[object, ...]]:
-        """Pickle the parameters, not the kernel (a closure): unpickling compiles it again."""
+        """Pickle the parameters, not the kernel (a native class when compiled with mypyc):
+        unpickling builds it again."""
         args = (self.model, self.gains, self.u_limit_m, self.anti_windup)
         return (ControllerParams, (*args, self.load_compensation, self.predict))
 
@@ -333,8 +336,9 @@ def step_rows(
     state : list of list of float
         A row ``[*z_c, *w_buf, *u_hist, *spool]`` per leg (`initial_rows`, or the new state
         of the previous tick); its widths are not checked here (`state_widths`).
-    y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat : sequence of float, one per leg
-        As for `step` (m, m/s, Pa, Pa, m, N, N/s).
+    y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat : list of float, one per leg
+        As for `step` (m, m/s, Pa, Pa, m, N, N/s). Lists: the compiled kernel (mypyc)
+        rejects other sequences with a TypeError.
 
     Returns
     -------
@@ -344,8 +348,13 @@ def step_rows(
         A row ``[u, u_unsat, branch, e, v, y, ydot, z3]`` per leg
         (`law_kernel.OUT_COLUMNS`): the saturated command (m) and the internals of
         `Internals` (``z`` is ``(y, ydot, z3)``; ``z_c`` is the input state's).
+
+    Raises
+    ------
+    ValueError
+        The inputs do not all have one value per state row.
     """
-    return params.kernel(state, y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)
+    return params.kernel.step(state, y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)
 
 
 def ordered_dot(X: FloatArray, w: FloatArray) -> FloatArray:

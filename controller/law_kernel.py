@@ -4,10 +4,8 @@
 (`linearization.coordinates`, `lie_derivatives`, `remainder`, `solve_input`,
 `prediction.predict_mid_interval`, `law.servo_update`; eqs. (7)-(12), Steps 8-9). At four legs
 its one to two hundred numpy calls cost 150-250 us of per-call overhead and almost no
-arithmetic, so
-`compile_law` turns a `ControllerParams` into a closure that does the same arithmetic on Python
-floats, one leg at a time, with the model coefficients and gains bound as locals at design
-time.
+arithmetic, so `LawKernel` does the same arithmetic on Python floats, one leg at a time, with
+the model coefficients and gains as plain-float attributes fixed at design time.
 
 Both run the same floating-point operations in the same order: elementwise ``+ - * /``,
 ``sqrt``, comparisons, and every sum of products left to right (the array side has no matrix
@@ -15,30 +13,26 @@ products, whose BLAS kernels fuse multiply-adds depending on the machine). ``ste
 ``reference_step`` therefore agree bit for bit (tests/controller/test_law_kernel.py), and the
 law's output does not depend on the CPU numpy's BLAS was dispatched for.
 
+The module imports the standard library only and is written for mypyc (issue #7): native
+classes with typed ``float``/``int``/``bool``/``list[float]`` attributes, methods calling
+methods, no closures; compiled, a call runs as C double arithmetic in the operations' written
+order (no reassociation, ``math.sqrt`` as is). Built from plain numbers by
+`controller.law_coefficients` (which reads the `law.ControllerParams`); uncompiled it is the
+same code in Python.
+
 The kernel takes and returns nested lists: the state as one row per leg,
-``[*z_c, *w_buf, *u_hist, *spool]`` (`state_widths`), in the layout it returns, so a caller
+``[*z_c, *w_buf, *u_hist, *spool]`` (`LawKernel.widths`), in the layout it returns, so a caller
 that keeps the state as lists (the controller node, through `law.step_rows`) passes it from
 tick to tick without conversions; `law.step` converts its arrays at the boundary.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
 from math import sqrt
-from typing import TYPE_CHECKING, Final, TypeAlias
-
-import numpy as np
-from numpy.typing import NDArray
-
-from controller.linearization import G_MIN
-
-if TYPE_CHECKING:
-    from controller.law import ControllerParams
-
-FloatArray = NDArray[np.float64]
+from typing import Final, TypeAlias
 
 Rows: TypeAlias = list[list[float]]
-Values: TypeAlias = Sequence[float]
+Values: TypeAlias = list[float]
 """One float per leg."""
 KernelOut: TypeAlias = tuple[Rows, Rows]
 """``(state, out)``, a row per leg: ``state = [*z_c, *w_buf, *u_hist, *spool]`` of the new
@@ -48,160 +42,131 @@ y, ydot, z3]`` (`OUT_COLUMNS`): the saturated command and the internals of `law.
 OUT_COLUMNS: Final = ("u", "u_unsat", "branch", "e", "v", "y", "ydot", "z3")
 """The columns of the kernel's ``out`` rows."""
 
-NO_SPOOL: Final[tuple[float, ...]] = ()
 
-LawKernel: TypeAlias = Callable[
-    [Rows, Values, Values, Values, Values, Values, Values, Values],
-    KernelOut,
-]
-"""``kernel(state, y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)``, ``state`` a row
-``[*z_c, *w_buf, *u_hist, *spool]`` per leg (`state_widths`)."""
+def _clip(x: float, c: float) -> float:
+    """``x`` clipped to ``[-c, c]`` (NaN passes, as ``np.clip``)."""
+    return -c if x < -c else (c if x > c else x)
 
 
-def state_widths(params: ControllerParams) -> tuple[int, int, int, int]:
-    """Widths of ``z_c``, ``w_buf``, ``u_hist`` and ``spool`` in a state row of the kernel.
-
-    ``(l, d_K, max(d, 2), 2 or 0)``: the internal model's order, the delay states of the
-    gains, the command history and the spool estimate (`law.initial_state`'s shapes).
-    """
-    g = params.gains
-    n_s = 0 if g.spool is None else 2
-    return int(g.A_d.shape[0]), int(g.K_d.shape[0]), max(int(g.delay_samples), 2), n_s
+def _sign(x: float) -> int:
+    """``np.sign`` as an int: -1, 0 or +1 (0 for NaN)."""
+    return (1 if x > 0.0 else 0) - (1 if x < 0.0 else 0)
 
 
-def dot_with(w: Iterable[float]) -> Callable[[Sequence[float]], float]:
-    """``x -> sum_j x[j] w[j]``, summed left to right (0.0 for no terms): `law.ordered_dot`
-    for one row, written out for the short rows of the law (the loop costs more than the
-    arithmetic)."""
-    c = tuple(float(k) for k in w)
-    if not c:
-        return lambda x: 0.0
-    if len(c) == 1:
-        (c0,) = c
-        return lambda x: x[0] * c0
-    if len(c) == 2:
-        c0, c1 = c
-        return lambda x: x[0] * c0 + x[1] * c1
-    if len(c) == 3:
-        c0, c1, c2 = c
-        return lambda x: x[0] * c0 + x[1] * c1 + x[2] * c2
-
-    def dot(x: Sequence[float]) -> float:
-        acc = x[0] * c[0]
-        for j in range(1, len(c)):
-            acc = acc + x[j] * c[j]
-        return acc
-
-    return dot
+def _dot(x: list[float], at: int, w: list[float]) -> float:
+    """``sum_j x[at + j] w[j]``, summed left to right (0.0 for no terms): `law.ordered_dot`
+    for one row."""
+    n = len(w)
+    if n == 0:
+        return 0.0
+    if n == 1:
+        return x[at] * w[0]
+    if n == 2:
+        return x[at] * w[0] + x[at + 1] * w[1]
+    acc = x[at] * w[0]
+    for j in range(1, n):
+        acc = acc + x[at + j] * w[j]
+    return acc
 
 
-def servo_with(
-    A_d: FloatArray, B_d: FloatArray, K_c: FloatArray, anti_windup: bool
-) -> Callable[[list[float], float, bool, float], list[float]]:
-    """``(z_c, e, saturated, u_unsat) -> z_c+``: `law.servo_update` for one leg.
-
-    ``z_c+ = A_d z_c + B_d e`` (Step 9), the error not integrated on a saturated leg when
-    ``-K_c B_d e`` has the sign of ``u_unsat`` (conditional integration). Written out for the
-    paper's internal model (``l = 2``), a loop otherwise.
-    """
-    A = tuple(tuple(float(a) for a in row) for row in A_d)
-    B = tuple(float(b) for b in B_d)
-    dot_Kc = dot_with(K_c)
-    if len(B) == 2:
-        (a00, a01), (a10, a11) = A
-        b0, b1 = B
-
-        def servo2(zc: list[float], e: float, saturated: bool, u_unsat: float) -> list[float]:
-            i0, i1 = e * b0, e * b1
-            if anti_windup and saturated:
-                push = -dot_Kc((i0, i1))
-                if (push > 0.0) - (push < 0.0) == (u_unsat > 0.0) - (u_unsat < 0.0):
-                    i0 = i1 = 0.0
-            z0, z1 = zc
-            return [z0 * a00 + z1 * a01 + i0, z0 * a10 + z1 * a11 + i1]
-
-        return servo2
-    dot_A = [dot_with(row) for row in A]
-
-    def servo(zc: list[float], e: float, saturated: bool, u_unsat: float) -> list[float]:
-        inject = [e * b for b in B]
-        if anti_windup and saturated:
-            push = -dot_Kc(inject)
-            if (push > 0.0) - (push < 0.0) == (u_unsat > 0.0) - (u_unsat < 0.0):
-                inject = [0.0] * len(B)
-        return [f(zc) + i for f, i in zip(dot_A, inject, strict=True)]
-
-    return servo
+def _check_len(name: str, values: list[float], n: int) -> None:
+    if len(values) != n:
+        raise ValueError(f"LawKernel: {name} needs {n} values, got {len(values)}")
 
 
-def compile_law(params: ControllerParams) -> LawKernel:
-    """The per-leg kernel of `law.step` for ``params`` (see the module docstring).
+class LegModel:
+    """The controller's model of one leg (paper Sec. 4) on plain floats.
+
+    The coefficients of `linearization.LinearizationModel` (same names, SI units), those
+    derived from them as `linearization.lie_derivatives` and `remainder` evaluate them
+    (``a1 = A6 k5 / (M_a lambda1)``, ``a2``, ``c1 = A6 / (M_a lambda1)``, ``c3``,
+    ``neg_damping = -k_f / M_a``), and the model's functions at one leg that the law calls
+    repeatedly: the orifice root, the rates of eq. (6) (Sec. 4) and the predictor's Heun step.
 
     Parameters
     ----------
-    params : ControllerParams
-
-    Returns
-    -------
-    LawKernel
-        A pure function of its arguments: it reads no clock and mutates nothing.
+    A6, A7 : float
+        Areas, m^2.
+    M_a, k_f : float
+        Moving mass (kg), viscous friction (N s/m).
+    Ci, Ce : float
+        Internal and external leakage, m^3/(s Pa).
+    lambda1, lambda3 : float
+        Constant compliances, m^3/Pa.
+    k5, k6 : float
+        Orifice coefficients, m^2/s per (m sqrt(Pa)).
+    p_s, p_0 : float
+        Supply and tank pressure, Pa.
+    dp_reg : float
+        Laminar-region pressure of the orifice law, Pa (0: the exact square root).
+    g_min : float
+        Floor of the gain before dividing (`linearization.G_MIN`), m/s^3 per m.
     """
-    m, g = params.model, params.gains
-    A6, A7, M, kf = float(m.A6), float(m.A7), float(m.M_a), float(m.k_f)
-    Ci, Ce, l1, l3 = float(m.Ci), float(m.Ce), float(m.lambda1), float(m.lambda3)
-    k5, k6, ps, p0 = float(m.k5), float(m.k6), float(m.p_s), float(m.p_0)
-    dp_reg = float(m.dp_reg)
-    reg2 = dp_reg * dp_reg
-    lim_m = float(m.spool_limit)
-    # the coefficient expressions of lie_derivatives and remainder, evaluated the same way
-    a1 = A6 * k5 / (M * l1)
-    a2 = A7 * k6 / (M * l3)
-    c1 = A6 / (M * l1)
-    c3 = A7 / (M * l3)
-    neg_damping = -(kf / M)
-    Kb0, Kb1, Kb2 = (float(k) for k in g.K_b)
-    F0, F1, F2 = (float(k) for k in g.F)
-    dot_Kc, dot_Kd = dot_with(g.K_c), dot_with(g.K_d)
-    servo = servo_with(g.A_d, g.B_d, g.K_c, params.anti_windup)
-    ell, n_d, n_h, _ = state_widths(params)
-    d = int(g.delay_samples)
-    first = n_h - d  # u_hist[first:] are in flight
-    # where z_c, w_buf, u_hist and spool start in a state row
-    at_w, at_h = ell, ell + n_d
-    at_s = at_h + n_h
-    Ts = float(g.Ts)
-    half_Ts = 0.5 * Ts
-    lim = float(params.u_limit_m)
-    predict, load_comp = params.predict, params.load_compensation
-    sp = g.spool
-    has_spool = sp is not None
-    if sp is not None:
-        Ka0, Ka1 = float(g.K_a[0]), float(g.K_a[1])
-        P00, P01, P10, P11 = (float(sp.Phi[i, j]) for i in (0, 1) for j in (0, 1))
-        G0, G1 = float(sp.Gam[0]), float(sp.Gam[1])
-        mk0, mk1, mk2 = (float(k) for k in sp.mean)
-        lk0, lk1, lk2 = (float(k) for k in sp.mean_lead)
-        lead_s, s_lim = float(sp.lead_s), float(sp.limit)
-    else:
-        Ka0 = Ka1 = P00 = P01 = P10 = P11 = G0 = G1 = mk0 = mk1 = mk2 = 0.0
-        lk0 = lk1 = lk2 = lead_s = s_lim = 0.0
 
-    def root(dp: float) -> float:
-        """`linearization.orifice_root`."""
+    def __init__(
+        self,
+        A6: float,
+        A7: float,
+        M_a: float,
+        k_f: float,
+        Ci: float,
+        Ce: float,
+        lambda1: float,
+        lambda3: float,
+        k5: float,
+        k6: float,
+        p_s: float,
+        p_0: float,
+        dp_reg: float,
+        g_min: float,
+    ) -> None:
+        self.A6 = A6
+        self.A7 = A7
+        self.M_a = M_a
+        self.k_f = k_f
+        self.Ci = Ci
+        self.Ce = Ce
+        self.lambda1 = lambda1
+        self.lambda3 = lambda3
+        self.k5 = k5
+        self.k6 = k6
+        self.p_s = p_s
+        self.p_0 = p_0
+        self.reg2 = dp_reg * dp_reg
+        self.g_min = g_min
+        # the coefficient expressions of lie_derivatives and remainder, evaluated the same way
+        self.a1 = A6 * k5 / (M_a * lambda1)
+        self.a2 = A7 * k6 / (M_a * lambda3)
+        self.c1 = A6 / (M_a * lambda1)
+        self.c3 = A7 / (M_a * lambda3)
+        self.neg_damping = -(k_f / M_a)
+        # the coefficients of `rates` and of `LawKernel.leg`, each set in one tuple unpacked
+        # once per call (uncompiled: one attribute load instead of one per coefficient)
+        self.flow = (A6, A7, M_a, k_f, Ci, Ce, lambda1, lambda3, k5, k6, p_s, p_0)
+        self.law = (A6, A7, M_a, k_f, Ci, Ce, self.c1, self.c3, self.a1, self.a2, p_s, p_0)
+
+    def root(self, dp: float) -> float:
+        """`linearization.orifice_root` of one drop ``dp`` (Pa), sqrt(Pa)."""
         if not dp > 0.0:
             return 0.0
-        if reg2:
-            return dp / sqrt(sqrt(dp * dp + reg2))
+        if self.reg2 != 0.0:
+            return dp / sqrt(sqrt(dp * dp + self.reg2))
         return sqrt(dp)
 
-    def rates(yd: float, p1: float, p2: float, xv: float, FL: float) -> tuple[float, float, float]:
-        """`linearization.rates` at one leg (eq. 6, Sec. 4): ``ydot'``, ``p1'``, ``p2'``."""
+    def rates(
+        self, yd: float, p1: float, p2: float, xv: float, FL: float
+    ) -> tuple[float, float, float]:
+        """`linearization.rates` at one leg (eq. 6, Sec. 4): ``ydot'``, ``p1'``, ``p2'``.
+
+        ``xv`` is the valve opening (m), ``FL`` the load (N).
+        """
+        A6, A7, M, kf, Ci, Ce, l1, l3, k5, k6, ps, p0 = self.flow
         if xv >= 0.0:
-            q5 = k5 * xv * root(ps - p1)
-            q6 = k6 * xv * root(p2 - p0)
+            q5 = k5 * xv * self.root(ps - p1)
+            q6 = k6 * xv * self.root(p2 - p0)
         else:
-            q5 = k5 * xv * root(p1 - p0)
-            q6 = k6 * xv * root(ps - p2)
+            q5 = k5 * xv * self.root(p1 - p0)
+            q6 = k6 * xv * self.root(ps - p2)
         li = Ci * (p1 - p2)
         return (
             (A6 * p1 - A7 * p2 - kf * yd - FL) / M,
@@ -210,19 +175,171 @@ def compile_law(params: ControllerParams) -> LawKernel:
         )
 
     def heun(
-        yd: float, p1: float, p2: float, xv: float, FL: float, h: float
+        self, yd: float, p1: float, p2: float, xv: float, FL: float, h: float
     ) -> tuple[float, float, float]:
-        """`prediction.heun` at one leg: two evaluations of `rates`."""
-        d0, d1, d2 = rates(yd, p1, p2, xv, FL)
-        y1, q1, q2 = yd + h * d0, p1 + h * d1, p2 + h * d2
-        e0, e1, e2 = rates(y1, q1, q2, xv, FL)
+        """`prediction.heun` at one leg: ``[ydot, p1, p2]`` after ``h`` s, two `rates`."""
+        d0, d1, d2 = self.rates(yd, p1, p2, xv, FL)
+        e0, e1, e2 = self.rates(yd + h * d0, p1 + h * d1, p2 + h * d2, xv, FL)
         hh = 0.5 * h
         return (d0 + e0) * hh + yd, (d1 + e1) * hh + p1, (d2 + e2) * hh + p2
 
-    def clip(x: float, c: float) -> float:
-        return -c if x < -c else (c if x > c else x)
 
-    def kernel(
+class SpoolMaps:
+    """The spool model of `prediction.SpoolEstimator` on plain floats.
+
+    Parameters
+    ----------
+    Phi : list of list of float, 2 x 2
+        The state map over ``Ts``, stored transposed as the estimator stores it
+        (``s+ = s @ Phi + Gam u``).
+    Gam : list of float, 2
+    mean, mean_lead : list of float, 3
+        Mean position over ``Ts`` and over ``lead_s``, on ``[xv, xv', u]``.
+    lead_s : float
+        The last prediction step, s.
+    limit : float
+        Spool position limit, m.
+    """
+
+    def __init__(
+        self,
+        Phi: list[list[float]],
+        Gam: list[float],
+        mean: list[float],
+        mean_lead: list[float],
+        lead_s: float,
+        limit: float,
+    ) -> None:
+        if len(Phi) != 2:
+            raise ValueError(f"SpoolMaps: Phi needs 2 rows, got {len(Phi)}")
+        _check_len("Phi[0]", Phi[0], 2)
+        _check_len("Phi[1]", Phi[1], 2)
+        _check_len("Gam", Gam, 2)
+        _check_len("mean", mean, 3)
+        _check_len("mean_lead", mean_lead, 3)
+        self.Phi = [list(r) for r in Phi]
+        self.Gam = list(Gam)
+        self.mean = list(mean)
+        self.mean_lead = list(mean_lead)
+        self.lead_s = lead_s
+        self.limit = limit
+
+
+class LawKernel:
+    """One tick of the law for N legs on Python floats (`law.step_rows`, eqs. (7)-(12)).
+
+    Parameters
+    ----------
+    model : LegModel
+    K_b, F : list of float, 3
+        Gains on ``zeta`` and the retained linear part, ``w = v + F zeta``.
+    K_c : list of float, l
+        Gains on the internal model state.
+    K_d : list of float, d_K
+        Gains on the held inputs in flight (empty without delay states).
+    A_d : list of list of float, l x l
+    B_d : list of float, l
+        The internal model discretised exactly (Step 9).
+    Ts : float
+        Sampling period, s.
+    delay_samples : int
+        Transport delay in samples (>= 0).
+    u_limit : float
+        Spool command saturation, m.
+    spool_limit : float
+        The model's spool limit (m): the valve opening of a prediction without spool model.
+    anti_windup, load_compensation, predict : bool
+        As in `law.ControllerParams`.
+    spool : SpoolMaps or None
+        The spool model of the design (None: no spool states).
+    K_a : list of float, 2 (or empty without ``spool``)
+        Gains on the actuator states.
+
+    Attributes
+    ----------
+    widths : tuple of 4 int
+        Widths of ``z_c``, ``w_buf``, ``u_hist`` and ``spool`` in a state row:
+        ``(l, d_K, max(d, 2), 2 or 0)`` (`law.initial_state`'s shapes).
+
+    Raises
+    ------
+    ValueError
+        Lengths that do not fit together, a negative delay.
+    """
+
+    def __init__(
+        self,
+        model: LegModel,
+        K_b: list[float],
+        K_c: list[float],
+        K_d: list[float],
+        F: list[float],
+        A_d: list[list[float]],
+        B_d: list[float],
+        Ts: float,
+        delay_samples: int,
+        u_limit: float,
+        spool_limit: float,
+        anti_windup: bool,
+        load_compensation: bool,
+        predict: bool,
+        spool: SpoolMaps | None,
+        K_a: list[float],
+    ) -> None:
+        ell = len(B_d)
+        _check_len("K_b", K_b, 3)
+        _check_len("F", F, 3)
+        _check_len("K_c", K_c, ell)
+        if len(A_d) != ell:
+            raise ValueError(f"LawKernel: A_d needs {ell} rows, got {len(A_d)}")
+        for row in A_d:
+            _check_len("a row of A_d", row, ell)
+        if delay_samples < 0:
+            raise ValueError(f"LawKernel: delay_samples must be >= 0, got {delay_samples}")
+        self.model = model
+        self.K_b = (K_b[0], K_b[1], K_b[2])
+        self.F = (F[0], F[1], F[2])
+        self.K_c = list(K_c)
+        self.K_d = list(K_d)
+        self.A_d = [list(r) for r in A_d]
+        self.B_d = list(B_d)
+        self.ell = ell
+        if ell == 2:  # the paper's internal model, written out in `servo`
+            (a00, a01), (a10, a11) = A_d[0], A_d[1]
+            self.servo2 = (a00, a01, a10, a11, B_d[0], B_d[1], K_c[0], K_c[1])
+        else:
+            self.servo2 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self.Ts = Ts
+        self.half_Ts = 0.5 * Ts
+        self.u_limit = u_limit
+        self.spool_limit = spool_limit
+        self.anti_windup = anti_windup
+        self.load_compensation = load_compensation
+        self.predict = predict
+        self.has_spool = spool is not None
+        n_h = max(delay_samples, 2)
+        self.widths = (ell, len(K_d), n_h, 0 if spool is None else 2)
+        # where w_buf, u_hist and spool start in a state row; u_hist[first:] are in flight
+        at_h = ell + len(K_d)
+        self.layout = (ell, at_h, at_h + n_h, n_h - delay_samples, delay_samples)
+        if spool is not None:
+            _check_len("K_a", K_a, 2)
+            self.K_a = (K_a[0], K_a[1])
+            (P00, P01), (P10, P11) = spool.Phi[0], spool.Phi[1]
+            self.Phi = (P00, P01, P10, P11)
+            self.Gam = (spool.Gam[0], spool.Gam[1])
+            self.mean = (spool.mean[0], spool.mean[1], spool.mean[2])
+            self.mean_lead = (spool.mean_lead[0], spool.mean_lead[1], spool.mean_lead[2])
+            self.lead_s, self.s_lim = spool.lead_s, spool.limit
+        else:
+            self.K_a = (0.0, 0.0)
+            self.Phi = (0.0, 0.0, 0.0, 0.0)
+            self.Gam = (0.0, 0.0)
+            self.mean = self.mean_lead = (0.0, 0.0, 0.0)
+            self.lead_s = self.s_lim = 0.0
+
+    def step(
+        self,
         state: Rows,
         y: Values,
         ydot: Values,
@@ -232,93 +349,181 @@ def compile_law(params: ControllerParams) -> LawKernel:
         F_L_hat: Values,
         dF_L_hat: Values,
     ) -> KernelOut:
+        """One tick for N legs: ``(new_state, out)`` (`KernelOut`).
+
+        ``state`` is a row ``[*z_c, *w_buf, *u_hist, *spool]`` per leg (`widths`, not
+        checked), ``y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat`` one float per leg (m, m/s,
+        Pa, Pa, m, N, N/s). A pure function of its arguments: it reads no clock and mutates
+        nothing (the new rows are new lists).
+
+        Raises
+        ------
+        ValueError
+            The inputs do not all have one value per state row.
+        """
+        n = len(state)
+        if not (
+            len(y) == n
+            and len(ydot) == n
+            and len(p1) == n
+            and len(p2) == n
+            and len(y_ref) == n
+            and len(F_L_hat) == n
+            and len(dF_L_hat) == n
+        ):
+            raise ValueError(
+                f"LawKernel.step: expected {n} values per input (one per state row), got "
+                f"{[len(v) for v in (y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)]}"
+            )
         state_rows: Rows = []
         out_rows: Rows = []
-        for yi, yd, pa, pb, yr, F, dF, s_row in zip(
-            y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat, state, strict=True
-        ):
-            zc, wb, uh, s0 = s_row[:at_w], s_row[at_w:at_h], s_row[at_h:at_s], s_row[at_s:]
-            if not load_comp:
-                F = dF = 0.0
-            z3 = (A6 * pa - A7 * pb - kf * yd) / M
-            zeta3 = z3 - F / M
-            e = yr - yi
-            v = -(yi * Kb0 + yd * Kb1 + zeta3 * Kb2 + dot_Kc(zc) + dot_Kd(wb))
-            s_next: Sequence[float] = NO_SPOOL
-            if predict:
-                dF_M = dF / M
-                if has_spool:
-                    sx, sv = s0
-                    if sx >= 0.0:
-                        gs = a1 * root(ps - pa) + a2 * root(pb - p0)
-                    else:
-                        gs = a1 * root(pa - p0) + a2 * root(ps - pb)
-                    li = Ci * (pa - pb)
-                    r_m = -(c1 * (li + Ce * (pa - p0)) + c3 * (li - Ce * (pb - p0))) - dF_M
-                    v = v - ((gs * sx + r_m) * Ka0 + gs * sv * Ka1)
-                w_cmd = v + (yi * F0 + yd * F1 + zeta3 * F2)
-                u_guess = 2.0 * uh[-1] - uh[-2]
-                X0, X1, X2 = yd, pa, pb
-                if has_spool:
-                    for j in range(first, n_h):
-                        uc = clip(uh[j], s_lim)
-                        xv = clip(sx * mk0 + sv * mk1 + uc * mk2, s_lim)
-                        X0, X1, X2 = heun(X0, X1, X2, xv, F, Ts)
-                        sx, sv = (
-                            clip(sx * P00 + sv * P10 + uc * G0, s_lim),
-                            sx * P01 + sv * P11 + uc * G1,
-                        )
-                        if j == first:
-                            s_next = [sx, sv]
-                    uc = clip(u_guess, s_lim)
-                    xv = clip(sx * lk0 + sv * lk1 + uc * lk2, s_lim)
-                    X0, X1, X2 = heun(X0, X1, X2, xv, F, lead_s)
-                else:
-                    for j in range(first, n_h):
-                        X0, X1, X2 = heun(X0, X1, X2, clip(uh[j], lim_m), F, Ts)
-                    X0, X1, X2 = heun(X0, X1, X2, clip(u_guess, lim_m), F, half_Ts)
-                li = Ci * (X1 - X2)
-                r = -(c1 * (li + Ce * (X1 - p0)) + c3 * (li - Ce * (X2 - p0))) - dF_M
-                rr = w_cmd - r
-                if rr >= 0.0:
-                    gain = a1 * root(ps - X1) + a2 * root(X2 - p0)
-                else:
-                    gain = a1 * root(X1 - p0) + a2 * root(ps - X2)
-                if gain < G_MIN:
-                    gain = G_MIN
-                u_unsat = rr / gain
-                u = clip(u_unsat, lim)
-                w = r + gain * u
-            else:
-                li = Ci * (pa - pb)
-                xi5 = c1 * (A6 * yd + li + Ce * (pa - p0))
-                xi6 = c3 * (A7 * yd + li - Ce * (pb - p0))
-                offset = neg_damping * z3 - xi5 - xi6 + (kf * F / (M * M) - dF / M)
-                rr = v - offset
-                if rr >= 0.0:
-                    gain = a1 * root(ps - pa) + a2 * root(pb - p0)
-                else:
-                    gain = a1 * root(pa - p0) + a2 * root(ps - pb)
-                if gain < G_MIN:
-                    gain = G_MIN
-                u_unsat = rr / gain
-                u = clip(u_unsat, lim)
-                w = offset + gain * u + (yi * F0 + yd * F1 + zeta3 * F2)
-            if has_spool and not (predict and d):  # the spool after the command acting now
-                sx, sv = s0
-                uc = clip(uh[first] if d else u, s_lim)
-                s_next = [clip(sx * P00 + sv * P10 + uc * G0, s_lim), sx * P01 + sv * P11 + uc * G1]
-            row = servo(zc, e, u != u_unsat, u_unsat)
-            if n_d:  # the delay line keeps the held input the sent command applies
-                row += wb[1:]
-                row.append(w)
-            row += uh[1:]
-            row.append(u)
-            row += s_next
-            state_rows.append(row)
-            out_rows.append(
-                [u, u_unsat, 1.0 if rr > 0.0 else (-1.0 if rr < 0.0 else 0.0), e, v, yi, yd, z3]
+        for i in range(n):
+            row, out = self.leg(
+                state[i], y[i], ydot[i], p1[i], p2[i], y_ref[i], F_L_hat[i], dF_L_hat[i]
             )
+            state_rows.append(row)
+            out_rows.append(out)
         return state_rows, out_rows
 
-    return kernel
+    def leg(
+        self,
+        s_row: list[float],
+        yi: float,
+        yd: float,
+        pa: float,
+        pb: float,
+        yr: float,
+        F: float,
+        dF: float,
+    ) -> tuple[list[float], list[float]]:
+        """One leg of `step`: its new state row and its ``out`` row (`OUT_COLUMNS`)."""
+        m = self.model
+        A6, A7, M, kf, Ci, Ce, c1, c3, a1, a2, ps, p0 = m.law
+        at_w, at_h, at_s, first, d = self.layout
+        has_spool, predict = self.has_spool, self.predict
+        Kb0, Kb1, Kb2 = self.K_b
+        F0, F1, F2 = self.F
+        if not self.load_compensation:
+            F = dF = 0.0
+        z3 = (A6 * pa - A7 * pb - kf * yd) / M  # L_f^2 h of eq. (8), without the load
+        zeta3 = z3 - F / M
+        e = yr - yi
+        v = -(
+            yi * Kb0
+            + yd * Kb1
+            + zeta3 * Kb2
+            + _dot(s_row, 0, self.K_c)
+            + _dot(s_row, at_w, self.K_d)
+        )
+        sx = sv = 0.0
+        if has_spool:
+            sx, sv = s_row[at_s], s_row[at_s + 1]
+        sx_next, sv_next = sx, sv  # the spool states of the new row
+        if predict:
+            dF_M = dF / M
+            if has_spool:  # the actuator states of the design, seen through the gain
+                Ka0, Ka1 = self.K_a
+                if sx >= 0.0:  # L_g L_f^2 h of the spool's sign (lie_derivatives)
+                    gs = a1 * m.root(ps - pa) + a2 * m.root(pb - p0)
+                else:
+                    gs = a1 * m.root(pa - p0) + a2 * m.root(ps - pb)
+                li = Ci * (pa - pb)  # linearization.remainder
+                r_m = -(c1 * (li + Ce * (pa - p0)) + c3 * (li - Ce * (pb - p0))) - dF_M
+                v = v - ((gs * sx + r_m) * Ka0 + gs * sv * Ka1)
+            w_cmd = v + (yi * F0 + yd * F1 + zeta3 * F2)
+            # the state when the new command acts (prediction.predict_mid_interval), guessing
+            # the new command by extrapolating the last two
+            u_guess = 2.0 * s_row[at_s - 1] - s_row[at_s - 2]
+            X0, X1, X2 = yd, pa, pb
+            if has_spool:  # the valve opening: the mean spool position over each step
+                s_lim, Ts = self.s_lim, self.Ts
+                P00, P01, P10, P11 = self.Phi
+                G0, G1 = self.Gam
+                mk0, mk1, mk2 = self.mean
+                for j in range(at_h + first, at_s):  # the commands in flight
+                    uc = _clip(s_row[j], s_lim)
+                    xv = _clip(sx * mk0 + sv * mk1 + uc * mk2, s_lim)
+                    X0, X1, X2 = m.heun(X0, X1, X2, xv, F, Ts)
+                    sx, sv = (
+                        _clip(sx * P00 + sv * P10 + uc * G0, s_lim),
+                        sx * P01 + sv * P11 + uc * G1,
+                    )
+                    if j == at_h + first:
+                        sx_next, sv_next = sx, sv
+                lk0, lk1, lk2 = self.mean_lead
+                uc = _clip(u_guess, s_lim)
+                xv = _clip(sx * lk0 + sv * lk1 + uc * lk2, s_lim)
+                X0, X1, X2 = m.heun(X0, X1, X2, xv, F, self.lead_s)
+            else:
+                lim_m, Ts = self.spool_limit, self.Ts
+                for j in range(at_h + first, at_s):
+                    X0, X1, X2 = m.heun(X0, X1, X2, _clip(s_row[j], lim_m), F, Ts)
+                X0, X1, X2 = m.heun(X0, X1, X2, _clip(u_guess, lim_m), F, self.half_Ts)
+            li = Ci * (X1 - X2)
+            r = -(c1 * (li + Ce * (X1 - p0)) + c3 * (li - Ce * (X2 - p0))) - dF_M
+            rr = w_cmd - r
+            if rr >= 0.0:  # linearization.invert_gain
+                gain = a1 * m.root(ps - X1) + a2 * m.root(X2 - p0)
+            else:
+                gain = a1 * m.root(X1 - p0) + a2 * m.root(ps - X2)
+            if gain < m.g_min:
+                gain = m.g_min
+            u_unsat = rr / gain
+            u = _clip(u_unsat, self.u_limit)
+            w = r + gain * u  # the held input the saturated command applies
+        else:  # eq. (12) at the measured state (linearization.solve_input)
+            li = Ci * (pa - pb)
+            xi5 = c1 * (A6 * yd + li + Ce * (pa - p0))
+            xi6 = c3 * (A7 * yd + li - Ce * (pb - p0))
+            offset = m.neg_damping * z3 - xi5 - xi6 + (kf * F / (M * M) - dF / M)
+            rr = v - offset
+            if rr >= 0.0:
+                gain = a1 * m.root(ps - pa) + a2 * m.root(pb - p0)
+            else:
+                gain = a1 * m.root(pa - p0) + a2 * m.root(ps - pb)
+            if gain < m.g_min:
+                gain = m.g_min
+            u_unsat = rr / gain
+            u = _clip(u_unsat, self.u_limit)
+            w = offset + gain * u + (yi * F0 + yd * F1 + zeta3 * F2)
+        if has_spool and not (predict and d):  # the spool after the command acting now
+            P00, P01, P10, P11 = self.Phi
+            G0, G1 = self.Gam
+            s_lim = self.s_lim
+            sx, sv = s_row[at_s], s_row[at_s + 1]
+            uc = _clip(s_row[at_h + first] if d else u, s_lim)
+            sx_next = _clip(sx * P00 + sv * P10 + uc * G0, s_lim)
+            sv_next = sx * P01 + sv * P11 + uc * G1
+        row = self.servo(s_row, e, u != u_unsat, u_unsat)
+        if at_h > at_w:  # the delay line keeps the held input the sent command applies
+            row += s_row[at_w + 1 : at_h]
+            row.append(w)
+        row += s_row[at_h + 1 : at_s]
+        row.append(u)
+        if has_spool:
+            row.append(sx_next)
+            row.append(sv_next)
+        branch = 1.0 if rr > 0.0 else (-1.0 if rr < 0.0 else 0.0)
+        return row, [u, u_unsat, branch, e, v, yi, yd, z3]
+
+    def servo(self, s_row: list[float], e: float, saturated: bool, u_unsat: float) -> list[float]:
+        """``z_c+ = A_d z_c + B_d e`` (Step 9) of one leg, ``z_c`` the first ``l`` of
+        ``s_row``: `law.servo_update`.
+
+        The error is not integrated on a saturated leg when ``-K_c B_d e`` has the sign of
+        ``u_unsat`` (conditional integration, with ``anti_windup``). Written out for the
+        paper's internal model (``l = 2``), a loop otherwise.
+        """
+        hold = self.anti_windup and saturated
+        if self.ell == 2:
+            a00, a01, a10, a11, b0, b1, kc0, kc1 = self.servo2
+            i0, i1 = e * b0, e * b1
+            if hold and _sign(-(i0 * kc0 + i1 * kc1)) == _sign(u_unsat):
+                i0 = i1 = 0.0
+            z0, z1 = s_row[0], s_row[1]
+            return [z0 * a00 + z1 * a01 + i0, z0 * a10 + z1 * a11 + i1]
+        inject = [e * b for b in self.B_d]
+        if hold and _sign(-_dot(inject, 0, self.K_c)) == _sign(u_unsat):
+            inject = [0.0] * self.ell
+        A = self.A_d
+        return [_dot(s_row, 0, A[i]) + inject[i] for i in range(self.ell)]

@@ -23,7 +23,8 @@ from controller.law import (
     step,
     step_rows,
 )
-from controller.law_kernel import OUT_COLUMNS, dot_with, servo_with, state_widths
+from controller.law_coefficients import compile_law, state_widths
+from controller.law_kernel import OUT_COLUMNS, _dot
 from hil.config import load_rig
 from hil.errors import DesignError
 
@@ -171,18 +172,21 @@ def test_steady_tracking_is_bit_for_bit_too() -> None:
 
 
 @pytest.mark.parametrize("k", [0, 1, 2, 3, 4, 6])
-def test_dot_with_is_ordered_dot(k: int) -> None:
+def test_dot_is_ordered_dot(k: int) -> None:
     rng = np.random.default_rng(k)
     X = rng.normal(0, 1e3, (50, k))
     w = rng.normal(0, 1.0, k)
-    f = dot_with(w)
-    got = np.array([f(row) for row in X.tolist()])
+    c = w.tolist()
+    got = np.array([_dot(row, 0, c) for row in X.tolist()])
     np.testing.assert_array_equal(got, ordered_dot(X, w))
+    # from an offset in a longer row, as the kernel reads the delay states
+    offset = np.array([_dot([1e9, -1e9, *row, 1e9], 2, c) for row in X.tolist()])
+    np.testing.assert_array_equal(offset, got)
     np.testing.assert_allclose(got, X @ w, rtol=1e-12, atol=1e-9)
 
 
 @pytest.mark.parametrize("ell", [2, 4])
-def test_servo_with_is_servo_update(ell: int) -> None:
+def test_servo_is_servo_update(ell: int) -> None:
     from controller.law import servo_update
 
     if ell == 2:
@@ -200,7 +204,7 @@ def test_servo_with_is_servo_update(ell: int) -> None:
     u_unsat = rng.normal(0, 1e-2, n)
     for aw in (True, False):
         p = dataclasses.replace(params, anti_windup=aw)
-        servo = servo_with(g.A_d, g.B_d, g.K_c, aw)
+        servo = compile_law(p).servo
         rows = zip(z_c.tolist(), e.tolist(), saturated.tolist(), u_unsat.tolist(), strict=True)
         got = np.array([servo(*row) for row in rows])
         ref = servo_update(p, z_c, e, saturated, u_unsat)
