@@ -69,6 +69,14 @@ def _dot(x: list[float], at: int, w: list[float]) -> float:
     return acc
 
 
+def _root(dp: float, reg2: float) -> float:
+    if not dp > 0.0:
+        return 0.0
+    if reg2 != 0.0:
+        return dp / sqrt(sqrt(dp * dp + reg2))
+    return sqrt(dp)
+
+
 def _check_len(name: str, values: list[float], n: int) -> None:
     if len(values) != n:
         raise ValueError(f"LawKernel: {name} needs {n} values, got {len(values)}")
@@ -142,16 +150,26 @@ class LegModel:
         self.neg_damping = -(k_f / M_a)
         # the coefficients of `rates` and of `LawKernel.leg`, each set in one tuple unpacked
         # once per call (uncompiled: one attribute load instead of one per coefficient)
-        self.flow = (A6, A7, M_a, k_f, Ci, Ce, lambda1, lambda3, k5, k6, p_s, p_0)
-        self.law = (A6, A7, M_a, k_f, Ci, Ce, self.c1, self.c3, self.a1, self.a2, p_s, p_0)
+        self.flow = (A6, A7, M_a, k_f, Ci, Ce, lambda1, lambda3, k5, k6, p_s, p_0, self.reg2)
+        self.law = (
+            A6,
+            A7,
+            M_a,
+            k_f,
+            Ci,
+            Ce,
+            self.c1,
+            self.c3,
+            self.a1,
+            self.a2,
+            p_s,
+            p_0,
+            self.reg2,
+        )
 
     def root(self, dp: float) -> float:
         """`linearization.orifice_root` of one drop ``dp`` (Pa), sqrt(Pa)."""
-        if not dp > 0.0:
-            return 0.0
-        if self.reg2 != 0.0:
-            return dp / sqrt(sqrt(dp * dp + self.reg2))
-        return sqrt(dp)
+        return _root(dp, self.reg2)
 
     def rates(
         self, yd: float, p1: float, p2: float, xv: float, FL: float
@@ -160,13 +178,13 @@ class LegModel:
 
         ``xv`` is the valve opening (m), ``FL`` the load (N).
         """
-        A6, A7, M, kf, Ci, Ce, l1, l3, k5, k6, ps, p0 = self.flow
+        A6, A7, M, kf, Ci, Ce, l1, l3, k5, k6, ps, p0, reg2 = self.flow
         if xv >= 0.0:
-            q5 = k5 * xv * self.root(ps - p1)
-            q6 = k6 * xv * self.root(p2 - p0)
+            q5 = k5 * xv * _root(ps - p1, reg2)
+            q6 = k6 * xv * _root(p2 - p0, reg2)
         else:
-            q5 = k5 * xv * self.root(p1 - p0)
-            q6 = k6 * xv * self.root(ps - p2)
+            q5 = k5 * xv * _root(p1 - p0, reg2)
+            q6 = k6 * xv * _root(ps - p2, reg2)
         li = Ci * (p1 - p2)
         return (
             (A6 * p1 - A7 * p2 - kf * yd - FL) / M,
@@ -398,7 +416,7 @@ class LawKernel:
     ) -> tuple[list[float], list[float]]:
         """One leg of `step`: its new state row and its ``out`` row (`OUT_COLUMNS`)."""
         m = self.model
-        A6, A7, M, kf, Ci, Ce, c1, c3, a1, a2, ps, p0 = m.law
+        A6, A7, M, kf, Ci, Ce, c1, c3, a1, a2, ps, p0, reg2 = m.law
         at_w, at_h, at_s, first, d = self.layout
         has_spool, predict = self.has_spool, self.predict
         Kb0, Kb1, Kb2 = self.K_b
@@ -424,9 +442,9 @@ class LawKernel:
             if has_spool:  # the actuator states of the design, seen through the gain
                 Ka0, Ka1 = self.K_a
                 if sx >= 0.0:  # L_g L_f^2 h of the spool's sign (lie_derivatives)
-                    gs = a1 * m.root(ps - pa) + a2 * m.root(pb - p0)
+                    gs = a1 * _root(ps - pa, reg2) + a2 * _root(pb - p0, reg2)
                 else:
-                    gs = a1 * m.root(pa - p0) + a2 * m.root(ps - pb)
+                    gs = a1 * _root(pa - p0, reg2) + a2 * _root(ps - pb, reg2)
                 li = Ci * (pa - pb)  # linearization.remainder
                 r_m = -(c1 * (li + Ce * (pa - p0)) + c3 * (li - Ce * (pb - p0))) - dF_M
                 v = v - ((gs * sx + r_m) * Ka0 + gs * sv * Ka1)
@@ -463,9 +481,9 @@ class LawKernel:
             r = -(c1 * (li + Ce * (X1 - p0)) + c3 * (li - Ce * (X2 - p0))) - dF_M
             rr = w_cmd - r
             if rr >= 0.0:  # linearization.invert_gain
-                gain = a1 * m.root(ps - X1) + a2 * m.root(X2 - p0)
+                gain = a1 * _root(ps - X1, reg2) + a2 * _root(X2 - p0, reg2)
             else:
-                gain = a1 * m.root(X1 - p0) + a2 * m.root(ps - X2)
+                gain = a1 * _root(X1 - p0, reg2) + a2 * _root(ps - X2, reg2)
             if gain < m.g_min:
                 gain = m.g_min
             u_unsat = rr / gain
@@ -478,9 +496,9 @@ class LawKernel:
             offset = m.neg_damping * z3 - xi5 - xi6 + (kf * F / (M * M) - dF / M)
             rr = v - offset
             if rr >= 0.0:
-                gain = a1 * m.root(ps - pa) + a2 * m.root(pb - p0)
+                gain = a1 * _root(ps - pa, reg2) + a2 * _root(pb - p0, reg2)
             else:
-                gain = a1 * m.root(pa - p0) + a2 * m.root(ps - pb)
+                gain = a1 * _root(pa - p0, reg2) + a2 * _root(ps - pb, reg2)
             if gain < m.g_min:
                 gain = m.g_min
             u_unsat = rr / gain
