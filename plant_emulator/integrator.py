@@ -30,7 +30,7 @@ from plant_emulator.hydraulics import (
     hydraulic_natural_frequency,
     steady_pressures,
 )
-from plant_emulator.rk4_kernel import ScalarRk4
+from plant_emulator.rk4_adapter import scalar_rk4
 
 RK4_REAL_SAFETY: Final = 2.0
 """``dt * rate`` allowed for the real pressure modes: RK4 is stable to ``dt |lambda| = 2.785``
@@ -254,7 +254,7 @@ class Plant:
         self.t_s = 0.0
         self.clamp_events = 0
         self.dt_max_s = stable_step(self.c)
-        self._kernel = ScalarRk4(self.c, *pressure_bounds(self.c))
+        self._kernel = scalar_rk4(self.c, *pressure_bounds(self.c))
         self._steps: tuple[float, tuple[float, ...]] = (0.0, ())
 
     def _substeps(self, duration_s: float) -> tuple[float, ...]:
@@ -340,7 +340,9 @@ class Plant:
         rows = self.x.tolist()
         steps = self._substeps(duration_s)
         if steps:
-            self.clamp_events += self._kernel.advance_rows(rows, u_cmd, F_L, steps)
+            u = u_cmd if isinstance(u_cmd, list) else list(u_cmd)  # the kernel takes lists
+            f = F_L if isinstance(F_L, list) else list(F_L)
+            self.clamp_events += self._kernel.advance_rows(rows, u, f, steps)
             self.x[:] = rows
         self.t_s += duration_s
         return rows

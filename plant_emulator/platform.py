@@ -60,7 +60,7 @@ from plant_emulator.integrator import (
     pressure_bounds,
     substeps,
 )
-from plant_emulator.rk4_kernel import LegRates, ScalarRk4
+from plant_emulator.rk4_adapter import scalar_rk4
 
 N_LEGS: Final = 4
 TRAVEL_MARGIN: Final = 1.5
@@ -387,7 +387,7 @@ class CoupledPlant:
         )
         self._inertia = tuple(float(v) for v in p.inertia_b5)
         self._w_g = p.mass_kg * p.gravity_mps2 * p.com_height_m
-        self._hydraulics = ScalarRk4(c, *pressure_bounds(c))
+        self._hydraulics = scalar_rk4(c, *pressure_bounds(c))
 
     def _legs(self, q: Sequence[float]) -> tuple[Rotation, list[LegMotion]]:
         """``R`` (row by row) and each leg's ``(y, ydot, J_w row)`` at the platform state ``q``.
@@ -422,20 +422,22 @@ class CoupledPlant:
             legs.append((L - L0, jx * wx + jy * wy + jz * wz, jx, jy, jz))
         return R, legs
 
-    def _rates(self, s: list[float], hydraulics: Sequence[LegRates]) -> list[float]:
+    def _rates(self, s: list[float], u_sat: list[float]) -> list[float]:
         """``d s/dt`` of ``s = (q, p1, p2, xv, xv_dot of each leg)``, `coupled_derivatives`.
 
-        ``hydraulics`` are the legs' `ScalarRk4.rates` for the held commands (no load input).
+        ``u_sat`` are the held spool commands, saturated; the legs' hydraulics are
+        `ScalarRk4.rates` without a load input.
         """
         R, legs = self._legs(s)
         c = self.c
         A6, A7, k_f = c.A6, c.A7, c.k_f
+        rates = self._hydraulics.rates
         out = [0.0] * 6
         tx = ty = tz = 0.0
         k = 6
-        for (y, ydot, jx, jy, jz), f in zip(legs, hydraulics, strict=True):
+        for (y, ydot, jx, jy, jz), u in zip(legs, u_sat, strict=True):
             p1, p2, xv, xd = s[k], s[k + 1], s[k + 2], s[k + 3]
-            out.extend(f(y, ydot, p1, p2, xv, xd)[P1:])
+            out.extend(rates(u, 0.0, y, ydot, p1, p2, xv, xd)[P1:])
             F = A6 * p1 - A7 * p2 - k_f * ydot  # leg_forces
             tx += jx * F
             ty += jy * F
@@ -471,13 +473,13 @@ class CoupledPlant:
         out[5] = R20 * ax + R21 * ay + R22 * az
         return out
 
-    def _step(self, s: list[float], hydraulics: Sequence[LegRates], h: float) -> list[float]:
+    def _step(self, s: list[float], u_sat: list[float], h: float) -> list[float]:
         """One classical RK4 step of ``h`` s of `_rates`, a new list (no clamping)."""
         f, hh = self._rates, 0.5 * h
-        k1 = f(s, hydraulics)
-        k2 = f([a + hh * b for a, b in zip(s, k1, strict=True)], hydraulics)
-        k3 = f([a + hh * b for a, b in zip(s, k2, strict=True)], hydraulics)
-        k4 = f([a + h * b for a, b in zip(s, k3, strict=True)], hydraulics)
+        k1 = f(s, u_sat)
+        k2 = f([a + hh * b for a, b in zip(s, k1, strict=True)], u_sat)
+        k3 = f([a + hh * b for a, b in zip(s, k2, strict=True)], u_sat)
+        k4 = f([a + h * b for a, b in zip(s, k3, strict=True)], u_sat)
         h6 = h / 6.0
         return [
             a + (b1 + b4 + 2.0 * (b2 + b3)) * h6
@@ -528,17 +530,15 @@ class CoupledPlant:
     def _integrate(self, u_cmd: list[float], steps_s: Sequence[float]) -> None:
         """RK4 substeps of `_rates` over Python floats, clamping each leg after each one."""
         hyd = self._hydraulics
-        lim = hyd.spool_limit
-        u_sat = [lim if u > lim else -lim if u < -lim else u for u in u_cmd]
-        rates = [hyd.rates(u, 0.0) for u in u_sat]
+        u_sat = [hyd.saturate(u) for u in u_cmd]
         x = self.x
-        if hyd.ideal:  # the spool is clip(u_cmd), at rest (integrator.rk4_step)
+        if hyd.ideal_spool:  # the spool is clip(u_cmd), at rest (integrator.rk4_step)
             x[:, XV] = u_sat
             x[:, XV_DOT] = 0.0
         s = self.q.tolist() + x[:, P1:].ravel().tolist()
         clamp, n_clamped = hyd.clamp, 0
         for h in steps_s:
-            s = self._step(s, rates, h)
+            s = self._step(s, u_sat, h)
             for k in range(6, len(s), 4):
                 s[k], s[k + 1], s[k + 2], s[k + 3], n = clamp(s[k], s[k + 1], s[k + 2], s[k + 3])
                 n_clamped += n

@@ -230,8 +230,7 @@ def test_fast_path_matches_the_reference(
         u = RNG.uniform(-1.2, 1.2, 4) * c.spool_limit
         dq_ref, dx_ref = coupled_derivatives(c, plant.geom, plant.params, q, x, u)
         u_sat = np.clip(u, -c.spool_limit, c.spool_limit).tolist()
-        rates = [plant._hydraulics.rates(ui, 0.0) for ui in u_sat]
-        d = plant._rates(q.tolist() + x[:, P1:].ravel().tolist(), rates)
+        d = plant._rates(q.tolist() + x[:, P1:].ravel().tolist(), u_sat)
         dq, dx = np.array(d[:6]), np.reshape(d[6:], (4, 4))
         np.testing.assert_allclose(dq, dq_ref, rtol=1e-12, atol=1e-12 * np.abs(dq_ref).max())
         ref = dx_ref[:, P1:]
