@@ -338,7 +338,7 @@ def step_rows(
         of the previous tick); its widths are not checked here (`state_widths`).
     y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat : list of float, one per leg
         As for `step` (m, m/s, Pa, Pa, m, N, N/s). Lists: the compiled kernel (mypyc)
-        rejects other sequences with a TypeError.
+        rejects other sequences.
 
     Returns
     -------
@@ -351,10 +351,14 @@ def step_rows(
 
     Raises
     ------
-    ValueError
-        The inputs do not all have one value per state row.
+    DesignError
+        The inputs do not all have one value per state row, or (compiled kernel) are not
+        lists of numbers.
     """
-    return params.kernel.step(state, y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)
+    try:
+        return params.kernel.step(state, y, ydot, p1, p2, y_ref, F_L_hat, dF_L_hat)
+    except (ValueError, TypeError) as err:  # the kernel imports no project module
+        raise DesignError(f"step_rows: {err}") from err
 
 
 def ordered_dot(X: FloatArray, w: FloatArray) -> FloatArray:

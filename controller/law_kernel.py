@@ -70,6 +70,8 @@ def _dot(x: list[float], at: int, w: list[float]) -> float:
 
 
 def _root(dp: float, reg2: float) -> float:
+    """`linearization.orifice_root` of one drop ``dp`` (Pa), with ``reg2 = dp_reg^2`` (Pa^2):
+    ``sqrt(dp)``, ``dp / (dp^2 + dp_reg^2)^(1/4)`` for ``dp_reg > 0``, 0 for ``dp <= 0``."""
     if not dp > 0.0:
         return 0.0
     if reg2 != 0.0:

@@ -270,3 +270,13 @@ def test_step_rejects_a_state_of_other_widths() -> None:
     inp = _inputs(np.random.default_rng(0), 4, params.model.p_s)
     with pytest.raises(DesignError, match="state widths"):
         step(params, state, **inp, t_s=0.0)
+
+
+def test_step_rows_rejects_inputs_of_other_lengths() -> None:
+    params = _design("discrete-1-spool")
+    rows = initial_rows(4, params)
+    inp = {k: v.tolist() for k, v in _inputs(np.random.default_rng(1), 4, params.model.p_s).items()}
+    step_rows(params, rows, **inp)
+    inp["p2"] = inp["p2"][:3]
+    with pytest.raises(DesignError, match=r"step_rows: .*expected 4 values per input"):
+        step_rows(params, rows, **inp)
