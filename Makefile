@@ -7,7 +7,10 @@ OUT    ?= out/demo
 
 .PHONY: demo test lint typecheck unit vcan bench clean
 
-$(VENV)/.installed: pyproject.toml
+# The kernels that setup.py compiles (hil/native.py): an edit rebuilds them.
+NATIVE := controller/law_kernel.py plant_emulator/rk4_kernel.py
+
+$(VENV)/.installed: pyproject.toml setup.py $(NATIVE)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[test]'
@@ -47,4 +50,5 @@ vcan: $(VENV)/.installed
 	bash scripts/run-vcan-tests.sh
 
 clean:
-	rm -rf $(VENV) out .mypy_cache .ruff_cache .pytest_cache
+	rm -rf $(VENV) out build .mypy_cache .ruff_cache .pytest_cache
+	find controller plant_emulator -maxdepth 1 \( -name '*.so' -o -name '*.native-sha256' \) -delete

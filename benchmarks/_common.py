@@ -15,7 +15,7 @@ import numpy as np
 
 
 def machine() -> str:
-    """``nproc``, CPU model and Python version, one line."""
+    """``nproc``, CPU model, Python version and which kernels run compiled, one line."""
     model = platform.processor() or "?"
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
@@ -25,7 +25,9 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return f"{os.cpu_count()} CPUs, {model}, Python {sys.version.split()[0]}"
+    from hil.native import describe
+
+    return f"{os.cpu_count()} CPUs, {model}, Python {sys.version.split()[0]}; {describe()}"
 
 
 def summary_us(samples_ns: Sequence[int] | np.ndarray) -> dict[str, float]:

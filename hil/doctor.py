@@ -14,7 +14,8 @@ fail; the systemd unit runs it as ``ExecStartPre`` (docs/deploy.md). The checks:
    DLC, range, timeouts of the config) over `listen_time_s`; per message: heard, silent or
    invalid with the reason; a pressed E-stop and another controller on the bus fail too;
 5. the log folder is writable with at least ``min_free_bytes`` free;
-6. the real-time settings apply (in a child process, so the doctor itself is not changed).
+6. the control law's kernel runs compiled (`hil.native`; a warning otherwise);
+7. the real-time settings apply (in a child process, so the doctor itself is not changed).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from typing import Any, Final, Literal
 import can
 from cantools.database.can import Database
 
+from hil import native
 from hil.can.bus import BusConfig, open_bus
 from hil.can.database import frame_spec, load_bus
 from hil.can.parser import FrameResult, MessageState, Parser
@@ -469,6 +471,15 @@ def check_realtime(cfg: NodeConfig) -> list[CheckResult]:
     return out
 
 
+def check_kernels() -> CheckResult:
+    """The compiled control-law kernel runs (`hil.native`): a warning if it is pure Python.
+
+    Pure Python computes the same commands bit for bit, with less of the cycle's margin.
+    """
+    law = next(s for s in native.status() if s.module == "controller.law_kernel")
+    return CheckResult("kernels", "pass" if law.compiled else "warn", f"{law.module}: {law.reason}")
+
+
 # -- all together ----------------------------------------------------------------------------
 def run_doctor(
     config: str | Path,
@@ -512,6 +523,7 @@ def run_doctor(
             available[role] = True  # the open in check_devices is the check
     checks.extend(check_devices(cfg, dbs, n_legs, available, listen_s))
     checks.append(check_log(cfg, min_free_bytes))
+    checks.append(check_kernels())
     if realtime:
         checks.extend(check_realtime(cfg))
     return DoctorReport(str(config), tuple(checks))
@@ -520,6 +532,7 @@ def run_doctor(
 __all__ = [
     "CheckResult",
     "DoctorReport",
+    "check_kernels",
     "check_log",
     "check_realtime",
     "check_socketcan",
