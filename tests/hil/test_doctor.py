@@ -19,6 +19,7 @@ from hil.config import load_rig
 from hil.doctor import (
     CheckResult,
     DoctorReport,
+    check_kernels,
     check_log,
     check_socketcan,
     device_name,
@@ -269,3 +270,17 @@ def test_device_names_come_from_the_dbc_comments() -> None:
     assert device_name(sensors, "POS_3") == "POS_3 (displacement sensor of leg 3)"
     assert device_name(valves, "VALVE_STATUS_2") == "VALVE_STATUS_2 (servo-valve driver 2)"
     assert device_name(valves, "ESTOP") == "ESTOP (emergency-stop panel)"
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_kernels_check_warns_when_the_law_runs_pure(
+    monkeypatch: pytest.MonkeyPatch, compiled: bool
+) -> None:
+    from hil import native
+
+    law = native.KernelStatus("controller.law_kernel", compiled, "why")
+    rk4 = native.KernelStatus("plant_emulator.rk4_kernel", True, "compiled (mypyc)")
+    monkeypatch.setattr(native, "status", lambda: [law, rk4])
+    row = check_kernels()
+    assert row.name == "kernels" and row.status == ("pass" if compiled else "warn")
+    assert row.detail == "controller.law_kernel: why"
