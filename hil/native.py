@@ -87,30 +87,42 @@ def _found(name: str) -> Path:
 def use_checked(package: str, leaf: str) -> KernelStatus:
     """Bind ``package.leaf`` to its compiled module if that is current, else to its ``.py``.
 
-    Called from the package's ``__init__`` before anything imports the kernel. A stale build
-    warns once (`RuntimeWarning`) and the ``.py`` runs; ``HIL_PURE_PYTHON=1`` is silent.
+    Called from the package's ``__init__`` before anything imports the kernel. A stale build,
+    or one that does not load (another Python, a damaged file), warns once (`RuntimeWarning`)
+    and the ``.py`` runs; ``HIL_PURE_PYTHON=1`` is silent.
     """
     name = f"{package}.{leaf}"
+    if name in sys.modules:
+        return next(s for s in status() if s.module == name)
     origin = _found(name)
     st = choose(origin, os.environ.get(PURE_ENV, "") == "1")
     st = KernelStatus(name, st.compiled, st.reason)
-    compiled_found = origin.suffix != ".py"
-    if compiled_found and not st.compiled and name not in sys.modules:
-        if PURE_ENV not in st.reason:
-            warnings.warn(
-                f"{name}: {st.reason} (reinstall to rebuild)", RuntimeWarning, stacklevel=2
-            )
-        source = origin.with_name(leaf + ".py")
-        pure = importlib.util.spec_from_file_location(name, source)
-        assert pure is not None and pure.loader is not None
-        module = importlib.util.module_from_spec(pure)
-        sys.modules[name] = module
+    if origin.suffix == ".py":
+        return st
+    if st.compiled:
         try:
-            pure.loader.exec_module(module)
-        except BaseException:
-            del sys.modules[name]
-            raise
+            importlib.import_module(name)
+            return st
+        except ImportError as err:
+            sys.modules.pop(name, None)
+            st = KernelStatus(name, False, f"compiled module does not load ({err}): pure Python")
+    if PURE_ENV not in st.reason:
+        warnings.warn(f"{name}: {st.reason} (reinstall to rebuild)", RuntimeWarning, stacklevel=2)
+    _load_source(name, origin.with_name(leaf + ".py"))
     return st
+
+
+def _load_source(name: str, source: Path) -> None:
+    """Import ``name`` from the ``.py`` file ``source`` (into `sys.modules`)."""
+    pure = importlib.util.spec_from_file_location(name, source)
+    assert pure is not None and pure.loader is not None
+    module = importlib.util.module_from_spec(pure)
+    sys.modules[name] = module
+    try:
+        pure.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
 
 
 def status() -> list[KernelStatus]:

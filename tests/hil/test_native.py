@@ -123,19 +123,29 @@ def test_use_checked_pure_requested_is_silent(
             del sys.modules[k]
 
 
-def test_use_checked_leaves_a_current_build_to_the_import_system(
+def test_use_checked_falls_back_to_the_source_when_the_build_does_not_load(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.delenv(native.PURE_ENV, raising=False)
-    pkg = _package(tmp_path, monkeypatch, _DIGEST)
+    pkg = _package(tmp_path, monkeypatch, _DIGEST)  # current digest, garbage extension
     try:
-        assert native.use_checked(pkg, "mod").compiled
-        assert f"{pkg}.mod" not in sys.modules
-        with pytest.raises(ImportError):  # the import system takes the (garbage) extension
-            importlib.import_module(f"{pkg}.mod")
+        with pytest.warns(RuntimeWarning, match="does not load"):
+            st = native.use_checked(pkg, "mod")
+        assert not st.compiled
+        module = importlib.import_module(f"{pkg}.mod")
+        assert module.X == 1 and str(module.__file__).endswith("mod.py")
     finally:
         for k in [k for k in sys.modules if k.startswith(pkg)]:
             del sys.modules[k]
+
+
+def test_use_checked_binds_the_current_build_of_this_install() -> None:
+    for name in native.NATIVE_MODULES:
+        package, _, leaf = name.rpartition(".")
+        importlib.import_module(package)  # its __init__ binds the kernel
+        st = native.use_checked(package, leaf)  # again: reports what runs
+        module = sys.modules[name]
+        assert st.compiled == (not str(module.__file__).endswith(".py"))
 
 
 def _compiler() -> str | None:
