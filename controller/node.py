@@ -70,12 +70,12 @@ class TrackingStats:
     def add(self, t_s: float, e: list[float]) -> None:
         """Add one sample of the error (m) per leg."""
         max_abs, sum_sq = self.max_abs, self.sum_sq
-        a = [abs(x) for x in e]
         w = int(t_s // self.window_s)
         cur = self.windows.get(w)
         if cur is None:
-            self.windows[w] = cur = list(a)
-        for i, (ai, ei) in enumerate(zip(a, e, strict=True)):
+            self.windows[w] = cur = [abs(x) for x in e]
+        for i, ei in enumerate(e):
+            ai = abs(ei)
             if ai > max_abs[i]:
                 max_abs[i] = ai
             sum_sq[i] += ei * ei
@@ -211,6 +211,12 @@ class ControllerNode:
         self._p1 = [0.0] * self.n
         self._p2 = [0.0] * self.n
         self._legs = tuple(scenario.legs[: self.n])
+        # per leg: y_r(tau), F_hat(tau), dF_hat/dtau(tau) (the scenario's sinusoids, bound once)
+        self._ref_at = tuple(leg.reference.value_at for leg in self._legs)
+        self._load_at = tuple(leg.load_model.value_at for leg in self._legs)
+        self._load_rate_at = tuple(leg.load_model.rate_at for leg in self._legs)
+        # the Inputs of a cycle (immutable), one per combination seen: built once each
+        self._inputs_seen: dict[tuple[bool, bool, Fault, bool, bool], Inputs] = {}
         self._duration_ns = round(scenario.duration_s * 1e9)
         self._startup_deadline_ns = round((scenario.duration_s + STARTUP_ALLOWANCE_S) * 1e9)
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
@@ -287,22 +293,22 @@ class ControllerNode:
 
     def on_frame(self, bus: str, msg: can.Message, t_ns: int) -> None:
         """Check one frame; only frames that pass are stored (decoded) by the parser."""
-        self.rec.frame(bus, msg, t_ns, tx=False)
+        self.rec.frame(bus, msg, t_ns, False)
         self.frames_received += 1
         parser = self.parser[bus]
         result = parser.update(msg, t_ns)
-        if result is not _OK:
+        if result is _OK:
+            if msg.arbitration_id in self._reset_ids[bus]:
+                values = parser.values("CTRL_RESET")
+                if values is not None and values.get("ResetRequest"):
+                    self.reset_requested = True
+        else:
             name = self.names_by_id[bus].get(msg.arbitration_id, "?")
             key = result.name
             self.rejected[key] = self.rejected.get(key, 0) + 1
             self.rec.event(
                 t_ns, "WARNING", "frame_rejected", f"{bus} 0x{msg.arbitration_id:03X} {name}: {key}"
             )
-            return
-        if msg.arbitration_id in self._reset_ids[bus]:
-            values = parser.values("CTRL_RESET")
-            if values is not None and values.get("ResetRequest"):
-                self.reset_requested = True
 
     def finished(self) -> bool:
         """Done a few cycles after the end of the scenario (SAFE, or FAULT if it latched)."""
@@ -370,9 +376,10 @@ class ControllerNode:
                 stuck = self._frozen_sensor()
                 if stuck is not None:
                     fault, detail = Fault.SENSOR_INVALID, stuck
-        states = [None if (v := vp.values(n)) is None else v["State"] for n in self.status]
-        valves_valid = all(v is not None for v in states)
-        valves_enabled = valves_valid and all(v == ENABLED for v in states)
+        values = vp.values
+        states = [None if (v := values(n)) is None else v["State"] for n in self.status]
+        valves_valid = None not in states
+        valves_enabled = states.count(ENABLED) == len(states)  # None is never ENABLED
         if fault is Fault.NONE and self.mode is Mode.RUNNING:
             if not valves_valid:
                 name = self.status[next(i for i, v in enumerate(states) if v is None)]
@@ -382,24 +389,22 @@ class ControllerNode:
                 fault, detail = Fault.VALVE_FAULT, f"{self.status[i]}: state {states[i]:g}"
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
         # (the DBC: a lost ESTOP frame counts as STOP); before that it only blocks start-up
-        stops = [_signal(p, "ESTOP", "StopRequest") for p in (sp, vp)]
-        if any(stops):
+        stop_s, stop_v = _signal(sp, "ESTOP", "StopRequest"), _signal(vp, "ESTOP", "StopRequest")
+        if stop_s or stop_v:
             fault, detail = Fault.ESTOP, "E-stop requested"
-        elif None in stops:
+        elif stop_s is None or stop_v is None:
             sensors_valid = False
             if fault is Fault.NONE and self.mode in (Mode.READY, Mode.RUNNING):
-                bus = "sensors" if stops[0] is None else "valves"
-                parser = sp if stops[0] is None else vp
+                bus = "sensors" if stop_s is None else "valves"
+                parser = sp if stop_s is None else vp
                 fault = Fault.ESTOP
                 detail = f"ESTOP frame lost on the {bus} bus ({_reason(parser, 'ESTOP')})"
         self._detail_now = detail
-        return Inputs(
-            sensors_valid=sensors_valid,
-            valves_enabled=valves_enabled,
-            fault=fault,
-            finished=self._finished(t_ns),
-            reset=self.reset_requested,
-        )
+        key = (sensors_valid, valves_enabled, fault, self._finished(t_ns), self.reset_requested)
+        inputs = self._inputs_seen.get(key)
+        if inputs is None:
+            inputs = self._inputs_seen[key] = Inputs(*key)
+        return inputs
 
     def _supervise(self, t_ns: int) -> None:
         """The safety supervisor (`controller.safety`) on the measurements and the command."""
@@ -428,15 +433,16 @@ class ControllerNode:
         is not flagged. Frames stay well-formed, so only this check sees it.
         """
         lim = self.cfg.limits
-        for i in range(self.n):
-            y, v = self._y[i], self._ydot[i]
-            if y == self._last_y[i] and v == self._last_v[i]:
-                self._frozen_cycles[i] += 1
+        stuck_time, stuck_motion, period_ns = lim.stuck_time, lim.stuck_motion, self.period_ns
+        last_y, last_v, cycles = self._last_y, self._last_v, self._frozen_cycles
+        for i, (y, v) in enumerate(zip(self._y, self._ydot, strict=True)):
+            if y == last_y[i] and v == last_v[i]:
+                cycles[i] += 1
             else:
-                self._frozen_cycles[i] = 0
-                self._last_y[i], self._last_v[i] = y, v
-            frozen_s = self._frozen_cycles[i] * self.period_ns / 1e9
-            if frozen_s >= lim.stuck_time and abs(v) * lim.stuck_time >= lim.stuck_motion:
+                cycles[i] = 0
+                last_y[i], last_v[i] = y, v
+            frozen_s = cycles[i] * period_ns / 1e9
+            if frozen_s >= stuck_time and abs(v) * stuck_time >= stuck_motion:
                 return (
                     f"{self.pos[i]}: position {y:.6f} m and velocity {v:.4f} m/s frozen for "
                     f"{frozen_s * 1e3:.0f} ms (stuck sensor)"
@@ -477,10 +483,9 @@ class ControllerNode:
             e, z, v = internals.e.tolist(), internals.z.tolist(), internals.v.tolist()
             z_c = internals.z_c.tolist()
         else:
-            legs = self._legs
-            y_ref = [leg.reference.value_at(tau) for leg in legs]
-            F_hat = [leg.load_model.value_at(tau) for leg in legs]
-            dF_hat = [leg.load_model.derivative_at(tau) for leg in legs]
+            y_ref = [f(tau) for f in self._ref_at]
+            F_hat = [f(tau) for f in self._load_at]
+            dF_hat = [f(tau) for f in self._load_rate_at]
             rows = self._rows
             self._rows, out = law.step_rows(
                 self.params, rows, self._y, self._ydot, self._p1, self._p2, y_ref, F_hat, dF_hat
@@ -496,23 +501,21 @@ class ControllerNode:
         self.law_calls += 1
         self._u = u
         self.tracking.add(tau, e)
-        self.rec.record(
-            STATE_TOPIC,
-            round(t_s * 1e9),
-            {
-                "t": t_s,
-                "tau": tau,
-                "y_ref": y_ref,
-                "y": self._y,
-                "e": e,
-                "z": z,
-                "z_c": z_c,
-                "v": v,
-                "u": u,
-                "mode": self.mode.name,
-                **(self.orientation.record(tau, self.y) if self.orientation is not None else {}),
-            },
-        )
+        record = {
+            "t": t_s,
+            "tau": tau,
+            "y_ref": y_ref,
+            "y": self._y,
+            "e": e,
+            "z": z,
+            "z_c": z_c,
+            "v": v,
+            "u": u,
+            "mode": self.mode.name,
+        }
+        if self.orientation is not None:
+            record.update(self.orientation.record(tau, self.y))
+        self.rec.record(STATE_TOPIC, round(t_s * 1e9), record)
 
     # -- write ------------------------------------------------------------------------------
     def _send(self, name: str, values: Mapping[str, float], t_ns: int) -> None:
@@ -537,12 +540,21 @@ class ControllerNode:
                 },
                 t_ns,
             )
-        enable = outputs_enabled(self.mode)
-        on = 1 if enable else 0  # Enable, and Mode: ENABLED (1) or DISABLED (0)
-        lim = self.params.u_limit_m
-        for name, u in zip(self.cmd_names, self._u, strict=True):
-            pct = u / lim * 100.0 if enable else 0.0
-            self._send(name, {"SpoolSetpoint": pct, "Enable": on, "Mode": on}, t_ns)
+        pack, send, log = self.packer.pack, self.buses["valves"].send, self.rec.frame
+        names = self.cmd_names
+        # Enable, and Mode: ENABLED (1) or DISABLED (0); a new dict per frame (the packer's)
+        if outputs_enabled(self.mode):
+            lim = self.params.u_limit_m
+            for name, u in zip(names, self._u, strict=True):
+                msg = pack(name, {"SpoolSetpoint": u / lim * 100.0, "Enable": 1, "Mode": 1}, t_ns)
+                send(msg)
+                log("valves", msg, t_ns, True)
+        else:
+            for name in names:
+                msg = pack(name, {"SpoolSetpoint": 0.0, "Enable": 0, "Mode": 0}, t_ns)
+                send(msg)
+                log("valves", msg, t_ns, True)
+        self.frames_sent += len(names)
 
     def summary(self) -> dict[str, Any]:
         """Figures for the node's summary line."""

@@ -85,6 +85,15 @@ class Sinusoid:
         w = self.omega_rad_s
         return self.amplitude * w**order * math.sin(w * t_s + self.phase_rad + order * math.pi / 2)
 
+    def rate_at(self, t_s: float) -> float:
+        """``derivative_at(t_s)`` (the first derivative, unit per s) without its order checks.
+
+        The same operations: ``w**1`` is ``w`` and ``1 * pi / 2`` is ``pi / 2`` exactly, so
+        the result is equal (tests/controller/test_reference.py).
+        """
+        w = self.omega_rad_s
+        return self.amplitude * w * math.sin(w * t_s + self.phase_rad + math.pi / 2)
+
     def derivatives(self, t_s: ArrayLike, n: int = 3) -> FloatArray:
         """Value and the first ``n`` derivatives, stacked on a new last axis (shape (..., n+1))."""
         return np.stack([self.derivative(t_s, k) for k in range(n + 1)], axis=-1)

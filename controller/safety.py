@@ -193,7 +193,9 @@ def check(
     per-call overhead made it tens); the results are the same as elementwise numpy. Lists are
     read as they are (the controller node's path, no conversion); arrays via ``tolist()``.
     """
-    u, y, ydot, p1, p2, prev = cols = [_floats(a) for a in (u_cmd, *meas, u_prev)]
+    # lists as they are (the node's path, without a call each), the rest through `_floats`
+    cols = [a if type(a) is list else _floats(a) for a in (u_cmd, *meas, u_prev)]
+    u, y, ydot, p1, p2, prev = cols
     n = -1 if u is None else len(u)
     for col in cols:
         if col is None or len(col) != n:

@@ -60,3 +60,13 @@ def test_scalar_evaluation_is_the_array_one_bit_for_bit(s: Sinusoid) -> None:
     assert type(s.value_at(1.0)) is float and type(s.derivative_at(1.0)) is float
     with pytest.raises(ConfigError, match="order"):
         s.derivative_at(0.0, -1)
+
+
+@pytest.mark.parametrize("s", SIGNALS)
+def test_rate_at_is_the_first_derivative_bit_for_bit(s: Sinusoid) -> None:
+    rng = np.random.default_rng(1)
+    t = np.concatenate([np.arange(0, 20_000) * 0.002, rng.uniform(-100.0, 1e4, 20_000)])
+    ts = t.tolist()
+    rates = [s.rate_at(x) for x in ts]
+    assert rates == [s.derivative_at(x) for x in ts] == s.derivative(t, 1).tolist()
+    assert type(s.rate_at(1.0)) is float
