@@ -79,6 +79,17 @@ def _root(dp: float, reg2: float) -> float:
     return sqrt(dp)
 
 
+def _gain(
+    opening: bool, p1: float, p2: float, a1: float, a2: float, ps: float, p0: float, reg2: float
+) -> float:
+    """``L_g L_f^2 h`` at one leg (`linearization` module docstring, eq. (6)'s ``g1``, ``g2``)
+    for an opening ``>= 0`` (``opening``: supply to chamber 1, chamber 2 to tank) or ``< 0``
+    (the edges swap), with ``a1 = A6 k5 / (M l1)``, ``a2 = A7 k6 / (M l3)``; not floored."""
+    if opening:
+        return a1 * _root(ps - p1, reg2) + a2 * _root(p2 - p0, reg2)
+    return a1 * _root(p1 - p0, reg2) + a2 * _root(ps - p2, reg2)
+
+
 def _check_len(name: str, values: list[float], n: int) -> None:
     if len(values) != n:
         raise ValueError(f"LawKernel: {name} needs {n} values, got {len(values)}")
@@ -443,10 +454,8 @@ class LawKernel:
             dF_M = dF / M
             if has_spool:  # the actuator states of the design, seen through the gain
                 Ka0, Ka1 = self.K_a
-                if sx >= 0.0:  # L_g L_f^2 h of the spool's sign (lie_derivatives)
-                    gs = a1 * _root(ps - pa, reg2) + a2 * _root(pb - p0, reg2)
-                else:
-                    gs = a1 * _root(pa - p0, reg2) + a2 * _root(ps - pb, reg2)
+                # L_g L_f^2 h of the spool's sign (lie_derivatives)
+                gs = _gain(sx >= 0.0, pa, pb, a1, a2, ps, p0, reg2)
                 li = Ci * (pa - pb)  # linearization.remainder
                 r_m = -(c1 * (li + Ce * (pa - p0)) + c3 * (li - Ce * (pb - p0))) - dF_M
                 v = v - ((gs * sx + r_m) * Ka0 + gs * sv * Ka1)
@@ -482,10 +491,7 @@ class LawKernel:
             li = Ci * (X1 - X2)
             r = -(c1 * (li + Ce * (X1 - p0)) + c3 * (li - Ce * (X2 - p0))) - dF_M
             rr = w_cmd - r
-            if rr >= 0.0:  # linearization.invert_gain
-                gain = a1 * _root(ps - X1, reg2) + a2 * _root(X2 - p0, reg2)
-            else:
-                gain = a1 * _root(X1 - p0, reg2) + a2 * _root(ps - X2, reg2)
+            gain = _gain(rr >= 0.0, X1, X2, a1, a2, ps, p0, reg2)  # linearization.invert_gain
             if gain < m.g_min:
                 gain = m.g_min
             u_unsat = rr / gain
@@ -497,10 +503,7 @@ class LawKernel:
             xi6 = c3 * (A7 * yd + li - Ce * (pb - p0))
             offset = m.neg_damping * z3 - xi5 - xi6 + (kf * F / (M * M) - dF / M)
             rr = v - offset
-            if rr >= 0.0:
-                gain = a1 * _root(ps - pa, reg2) + a2 * _root(pb - p0, reg2)
-            else:
-                gain = a1 * _root(pa - p0, reg2) + a2 * _root(ps - pb, reg2)
+            gain = _gain(rr >= 0.0, pa, pb, a1, a2, ps, p0, reg2)
             if gain < m.g_min:
                 gain = m.g_min
             u_unsat = rr / gain
