@@ -37,6 +37,7 @@ from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
 from hil.nodeconfig import NodeConfig
+from hil.runtime.overruns import OverrunWindow
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.scenario import STARTUP_ALLOWANCE_S, Scenario
 from hil.taskspace import task_controller
@@ -231,7 +232,10 @@ class ControllerNode:
         self.rejected: dict[str, int] = {}
         self.law_calls = 0
         self.transitions: list[tuple[float, str, str]] = []
-        self.overruns = 0
+        self.overruns = 0  # the loop's total, on the heartbeat
+        self._overrun_window = OverrunWindow(round(cfg.limits.overrun_window * 1e9))
+        #: Missed deadlines the safety supervisor counts (within ``limits.overrun_window``).
+        self.overruns_counted = 0
 
     # -- the cycle's numbers as arrays (copies), for tests and tools ------------------------
     @property
@@ -315,12 +319,14 @@ class ControllerNode:
         return self.safe_cycles >= SAFE_CYCLES_BEFORE_EXIT
 
     def note_overruns(self, overruns: int) -> None:
-        """The loop's overrun count so far (real time; the safety supervisor budgets it)."""
+        """The loop's overrun count so far (real time); the next `cycle` counts the ones
+        within ``limits.overrun_window`` for the safety supervisor's budget."""
         self.overruns = overruns
 
     def cycle(self, step: int, t_ns: int) -> None:
         """Update from the checked inputs, then write the valve commands and heartbeat."""
         t_s = t_ns / 1e9
+        self.overruns_counted = self._overrun_window.update(self.overruns, t_ns)
         inputs = self._inputs(t_ns, t_s)
         mode, fault = transition(self.mode, self.fault, inputs)
         mode_changed = mode is not self.mode
@@ -414,7 +420,7 @@ class ControllerNode:
             (self._y, self._ydot, self._p1, self._p2),
             [u / lim * 100.0 for u in self._u],
             self._u_sent,
-            self.overruns,
+            self.overruns_counted,
             t_ns,
         )
         if verdict.fault is not Fault.NONE:

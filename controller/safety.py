@@ -29,8 +29,9 @@ STROKE_LIMIT            7     ``y`` outside ``[stroke_min + stroke_margin,      
                               stroke_max - stroke_margin]``, or
                               ``|ydot| > velocity_max``
 PRESSURE_LIMIT          8     ``p1`` or ``p2 > pressure_max``                       `check`
-CYCLE_OVERRUN           9     more than ``overrun_budget`` missed deadlines since   `check`
-                              start
+CYCLE_OVERRUN           9     more than ``overrun_budget`` missed deadlines within  `check`
+                              the last ``overrun_window`` of schedule time (0:
+                              since start; `hil.runtime.overruns`)
 INTERNAL                10    a non-finite measurement, command or previous         node,
                               command                                               `check`
 ======================  ====  ====================================================  =========
@@ -111,9 +112,11 @@ def _first_fault(
         if (i := _first_nonfinite(arr)) is not None:
             return Fault.INTERNAL, f"leg {i + 1}: non-finite {name}"
     if overruns > limits.overrun_budget:
+        window = limits.overrun_window
+        within = f"within {window:g} s" if window else "since start"
         return (
             Fault.CYCLE_OVERRUN,
-            f"{overruns} missed deadlines, budget {limits.overrun_budget}",
+            f"{overruns} missed deadlines {within}, budget {limits.overrun_budget}",
         )
     lo = limits.stroke_min + limits.stroke_margin
     hi = limits.stroke_max - limits.stroke_margin
@@ -174,7 +177,8 @@ def check(
         Setpoints sent in the previous cycle (``u_safe`` of the last verdict; 0 after a
         start or a fault), % of x_v,max.
     overruns : int
-        Missed loop deadlines since start.
+        Missed loop deadlines within ``limits.overrun_window`` (since start when it is 0),
+        as `hil.runtime.overruns.OverrunWindow` counts them.
     t_ns : int
         The cycle's time (ns); only for the detail line.
 

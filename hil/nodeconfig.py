@@ -45,7 +45,6 @@ class LoopSection:
         "s", "-", "lockstep: wall-clock wait for a peer never heard yet (start-up)", default=60.0
     )
     transport_delay: int = 1
-    overrun_budget: int = 0
 
     def validate(self) -> None:
         """The rate must give an integer number of microseconds per period."""
@@ -126,6 +125,14 @@ class Limits:
         "percent", "-", "rate limit: largest spool change per cycle, % of x_v,max", default=10.0
     )
     overrun_budget: int = 50
+    overrun_window: float = quantity(
+        "s",
+        "-",
+        "CYCLE_OVERRUN: overrun_budget counts the misses within this much schedule time "
+        "(0: since the start)",
+        check=NONNEGATIVE,
+        default=10.0,
+    )
     stuck_time: float = quantity(
         "s",
         "-",

@@ -88,6 +88,21 @@ def _strip_none(d: Any) -> Any:
     return d
 
 
+#: Keys of older logs' node configurations that no longer exist (none changed the run).
+_RETIRED_KEYS: tuple[tuple[str, str], ...] = (("loop", "overrun_budget"),)  # never read
+
+
+def _retired(cfg_data: Any) -> Any:
+    """``cfg_data`` without `_RETIRED_KEYS`, so a log made before their removal replays."""
+    if not isinstance(cfg_data, dict):
+        return cfg_data
+    out = dict(cfg_data)
+    for section, key in _RETIRED_KEYS:
+        if isinstance(out.get(section), dict) and key in out[section]:
+            out[section] = {k: v for k, v in out[section].items() if k != key}
+    return out
+
+
 def recorded_config(log: LogFile) -> tuple[NodeConfig, RigParams]:
     """The node configuration and rig parameters a controller log was made with."""
     meta = log.metadata()
@@ -95,7 +110,7 @@ def recorded_config(log: LogFile) -> tuple[NodeConfig, RigParams]:
         cfg_data = json.loads(meta["config"]["node_config"])
     except (KeyError, json.JSONDecodeError) as err:
         raise LogFileError(f"{log.path}: no recorded node configuration (not a node log?)") from err
-    cfg = load_dataclass(NodeConfig, _strip_none(cfg_data), "recorded config")
+    cfg = load_dataclass(NodeConfig, _retired(_strip_none(cfg_data)), "recorded config")
     attachments = {name: data for name, _media, data in log.attachments()}
     if DEFAULT_RIG not in attachments:
         raise LogFileError(f"{log.path}: no rig parameters attached")

@@ -13,7 +13,7 @@ import pytest
 
 from controller import law
 from controller.node import ControllerNode, TrackingStats
-from controller.states import Mode
+from controller.states import Fault, Mode
 from hil.can.membus import MemoryNetwork
 from hil.config import load_rig
 from hil.nodeconfig import NodeConfig, with_changes
@@ -132,3 +132,52 @@ def test_expected_frames_follow_the_schedule(
         assert got == want
         assert ctl.expected(step + 5 * 7) == want  # cached by the schedule's period
     assert ctl.expected(5)["sensors"] != ctl.expected(6)["sensors"]  # ESTOP every 5 cycles
+
+
+def _run_with_overruns(limits: dict[str, object], totals: list[int]) -> ControllerNode:
+    """The pair in lockstep to RUNNING (cycle 60), then the loop's overrun total per cycle."""
+    cfg = with_changes(CFG, limits=limits)
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 2.0)
+    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG))
+    try:
+        for k in range(60 + len(totals)):
+            if k >= 60:
+                ctl.note_overruns(totals[k - 60])
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * PERIOD, 0.01)
+                node.cycle(k, k * PERIOD)
+            if ctl.mode is Mode.FAULT:
+                break
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    return ctl
+
+
+# one miss every 4th cycle for 100 cycles: 3 in any 10 cycles (20 ms), 25 in all
+SPREAD = [k // 4 + 1 for k in range(100)]
+
+
+def test_spread_out_overruns_stay_within_a_windowed_budget() -> None:
+    ctl = _run_with_overruns({"overrun_budget": 3, "overrun_window": 0.02}, SPREAD)
+    assert ctl.mode is Mode.RUNNING
+    assert ctl.overruns == 25
+    assert ctl.overruns_counted == 2  # at the last cycle (99): the misses of cycles 92, 96
+
+
+def test_the_same_overruns_exceed_the_budget_counted_since_start() -> None:
+    ctl = _run_with_overruns({"overrun_budget": 3, "overrun_window": 0.0}, SPREAD)
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.CYCLE_OVERRUN)
+    assert ctl.overruns == 4  # the fourth miss since start
+    assert "4 missed deadlines since start, budget 3" in ctl.fault_detail
+
+
+def test_a_burst_exceeds_the_windowed_budget() -> None:
+    burst = [1] * 20 + [2, 3, 4, 5]  # one, then four more on consecutive cycles
+    ctl = _run_with_overruns({"overrun_budget": 3, "overrun_window": 0.02}, burst)
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.CYCLE_OVERRUN)
+    assert ctl.overruns == 5 and ctl.overruns_counted == 4
+    assert "4 missed deadlines within 0.02 s, budget 3" in ctl.fault_detail

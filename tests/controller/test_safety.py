@@ -153,13 +153,14 @@ def test_limits_section_reads_units(tmp_path: Path) -> None:
     p.write_text(
         '[limits]\nstroke_min = "-1500 mm"\nstroke_max = "1.5 m"\nstroke_margin = "2 cm"\n'
         'velocity_max = "0.5 m/s"\npressure_max = "210 bar"\nspool_max = "50 %"\n'
-        'spool_step_max = "2 percent"\noverrun_budget = 3\n'
+        'spool_step_max = "2 percent"\noverrun_budget = 3\noverrun_window = "2 min"\n'
     )
     lim = load_node_config(p).limits
     assert (lim.stroke_min, lim.stroke_max) == (-1.5, 1.5)
     assert lim.stroke_margin == pytest.approx(0.02)
     assert lim.pressure_max == pytest.approx(21e6)
     assert (lim.spool_max, lim.spool_step_max, lim.overrun_budget) == (50.0, 2.0, 3)
+    assert lim.overrun_window == 120.0
 
 
 @pytest.mark.parametrize(
@@ -169,6 +170,8 @@ def test_limits_section_reads_units(tmp_path: Path) -> None:
         ('spool_max = "120 %"', "limits.spool_max: must be <= 100 %"),
         ('velocity_max = "2 bar"', "limits.velocity_max: expected a value in m/s"),
         ("overrun_budget = -1", "limits.overrun_budget: must be >= 0"),
+        ('overrun_window = "-1 s"', "limits.overrun_window"),
+        ('overrun_window = "3 m"', "limits.overrun_window: expected a value in s"),
     ],
 )
 def test_bad_limits_are_one_line_errors(tmp_path: Path, body: str, message: str) -> None:
