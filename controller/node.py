@@ -36,6 +36,7 @@ from hil.can.database import load_bus
 from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
+from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
 from hil.nodeconfig import NodeConfig
 from hil.runtime.overruns import OverrunWindow
 from hil.runtime.recorder import NullRecorder, Recorder
@@ -236,6 +237,7 @@ class ControllerNode:
         self._overrun_window = OverrunWindow(round(cfg.limits.overrun_window * 1e9))
         #: Missed deadlines the safety supervisor counts (within ``limits.overrun_window``).
         self.overruns_counted = 0
+        self._overruns_logged = 0
 
     # -- the cycle's numbers as arrays (copies), for tests and tools ------------------------
     @property
@@ -327,6 +329,13 @@ class ControllerNode:
         """Update from the checked inputs, then write the valve commands and heartbeat."""
         t_s = t_ns / 1e9
         self.overruns_counted = self._overrun_window.update(self.overruns, t_ns)
+        if self.overruns != self._overruns_logged:  # only when deadlines were missed
+            self._overruns_logged = self.overruns
+            self.rec.record(
+                CONTROLLER_LOOP_TOPIC,
+                t_ns,
+                {"overruns": self.overruns, "counted": self.overruns_counted},
+            )
         inputs = self._inputs(t_ns, t_s)
         mode, fault = transition(self.mode, self.fault, inputs)
         mode_changed = mode is not self.mode

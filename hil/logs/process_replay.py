@@ -4,7 +4,10 @@ The controller's MCAP log holds every frame it received and sent, in the order i
 each stamped with the cycle time it was handled at. `check_controller` rebuilds the
 controller node from the configuration and rig parameters recorded in the log, feeds it the
 recorded received frames at their recorded times, runs a cycle wherever the recording shows
-the controller sending, and compares what the current code sends with what was recorded.
+the controller sending, and compares what the current code sends with what was recorded. A
+real-time log also holds the loop's missed deadlines (``/controller/loop``, written in the
+cycles where their total grew); they are noted to the node where it noted them, so the
+overrun budget (``CYCLE_OVERRUN``) and the heartbeat's ``CycleOverruns`` replay too.
 
 A change in the control law, the state machine, the checks or the codec shows up as a
 difference: exactly equal bytes, or a spool setpoint within ``tolerance_pct`` of the stroke.
@@ -27,7 +30,7 @@ from hil.config import DEFAULT_RIG, RigParams
 from hil.errors import LogFileError
 from hil.logs.frames import frame_from_record
 from hil.logs.reader import LogFile
-from hil.logs.schemas import frame_topic_bus
+from hil.logs.schemas import CONTROLLER_LOOP_TOPIC, frame_topic_bus
 from hil.nodeconfig import NodeConfig
 from hil.units import load_dataclass, merge
 
@@ -122,10 +125,18 @@ def recorded_config(log: LogFile) -> tuple[NodeConfig, RigParams]:
     return cfg, rig
 
 
-def _frames(log: LogFile) -> Iterator[tuple[str, can.Message, int]]:
-    """Frames in the order the node handled them (file order), with their cycle times."""
-    for topic, t_ns, record in log.messages(log.frame_topics(), log_time_order=False):
-        yield frame_topic_bus(topic) or "", frame_from_record(record), t_ns
+def _inputs(log: LogFile) -> Iterator[tuple[str, can.Message | int, int]]:
+    """Frames in the order the node handled them (file order), with their cycle times, and
+    the loop's overrun totals (``/controller/loop``, an int) where the node noted them."""
+    topics = log.frame_topics()
+    has_loop = any(t.topic == CONTROLLER_LOOP_TOPIC for t in log.topics())
+    for topic, t_ns, record in log.messages(
+        [*topics, CONTROLLER_LOOP_TOPIC] if has_loop else topics, log_time_order=False
+    ):
+        if topic == CONTROLLER_LOOP_TOPIC:
+            yield topic, int(record["overruns"]), t_ns
+        else:
+            yield frame_topic_bus(topic) or "", frame_from_record(record), t_ns
 
 
 def _decode(db: Any, msg: can.Message) -> dict[str, float]:
@@ -165,9 +176,12 @@ def check_controller(
     period = cfg.loop.period_ns
     cycled_t: int | None = None
     produced: list[can.Message] = []
-    for n, (bus, msg, t_ns) in enumerate(_frames(log)):
+    for n, (bus, msg, t_ns) in enumerate(_inputs(log)):
         if progress is not None and n % 10_000 == 0:
             progress(n)
+        if isinstance(msg, int):  # the loop's missed deadlines, noted before the cycle
+            node.note_overruns(msg)
+            continue
         if msg.is_rx:
             node.on_frame(bus, msg, t_ns)
             continue

@@ -32,6 +32,7 @@ EVENTS_TOPIC: Final = "/events"
 #: Prefix of the decoded-signal topics: ``/decoded/<MESSAGE>``.
 DECODED_PREFIX: Final = "/decoded/"
 CONTROLLER_STATE_TOPIC: Final = "/controller/state"
+CONTROLLER_LOOP_TOPIC: Final = "/controller/loop"
 EMULATOR_TRUTH_TOPIC: Final = "/emulator/truth"
 
 #: Media type of the DBC attachments; their names are ``dbc/<bus>/<file name>``.
@@ -200,6 +201,28 @@ CONTROLLER_STATE_SCHEMA: Final[dict[str, Any]] = {
         },
     },
     "required": ["t_ns", "t", "y_ref", "y", "e", "z", "z_c", "v", "u", "mode"],
+}
+
+#: The controller loop's missed deadlines (``/controller/loop``): one message per cycle in
+#: which the loop's total grew (none in lockstep, none while real time keeps its period).
+#: Process replay (`hil.logs.process_replay`) feeds ``overruns`` back to the node, so that the
+#: ``CYCLE_OVERRUN`` budget and the heartbeat's ``CycleOverruns`` replay exactly.
+CONTROLLER_LOOP_SCHEMA: Final[dict[str, Any]] = {
+    "title": "hil.ControllerLoop",
+    "description": "missed loop deadlines, one sample per cycle in which their total grew",
+    "type": "object",
+    "properties": {
+        "t_ns": _T_NS,
+        "overruns": {
+            "type": "integer",
+            "description": "missed deadlines since the loop started",
+        },
+        "counted": {
+            "type": "integer",
+            "description": "of these, within limits.overrun_window (what CYCLE_OVERRUN budgets)",
+        },
+    },
+    "required": ["t_ns", "overruns", "counted"],
 }
 
 #: Plant-emulator true state (``/emulator/truth``); arrays indexed by leg, state of eq. (7).

@@ -34,6 +34,8 @@ from hil.logs.chunks import ChunkedWriter
 from hil.logs.dbcs import FrameDecoder, attachment_name, load_dbc
 from hil.logs.logproc import DROPS, WriterProcess
 from hil.logs.schemas import (
+    CONTROLLER_LOOP_SCHEMA,
+    CONTROLLER_LOOP_TOPIC,
     CONTROLLER_STATE_SCHEMA,
     CONTROLLER_STATE_TOPIC,
     DBC_MEDIA_TYPE,
@@ -56,6 +58,7 @@ LIBRARY: Final = f"hil-4sps/{__version__}"
 
 _KNOWN_SCHEMAS: Final = {
     CONTROLLER_STATE_TOPIC: CONTROLLER_STATE_SCHEMA,
+    CONTROLLER_LOOP_TOPIC: CONTROLLER_LOOP_SCHEMA,
     EMULATOR_TRUTH_TOPIC: EMULATOR_TRUTH_SCHEMA,
 }
 _KINDS: Final = frozenset(
@@ -409,8 +412,8 @@ class LogWriter(can.Listener):
     def record(self, topic: str, t_ns: int, data: Mapping[str, Any]) -> None:
         """`Recorder` hook: a JSON record on ``topic``, declared on first use.
 
-        ``/controller/state`` and ``/emulator/truth`` get their schemas from
-        `hil.logs.schemas`; any other topic an open object schema.
+        ``/controller/state``, ``/controller/loop`` and ``/emulator/truth`` get their schemas
+        from `hil.logs.schemas`; any other topic an open object schema.
         """
         channel = self._topic_ids.get(topic)
         if channel is None:

@@ -1,4 +1,5 @@
-"""Tests of `hil log check-controller` (process replay) on the committed reference log."""
+"""Tests of `hil log check-controller` (process replay): the committed reference log, and logs
+with missed loop deadlines."""
 
 from __future__ import annotations
 
@@ -8,12 +9,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controller.node import ControllerNode
+from hil.can.membus import MemoryNetwork
 from hil.cli.main import main
-from hil.config import RigParams
+from hil.config import RigParams, load_rig
 from hil.logs.process_replay import check_controller
 from hil.logs.reader import open_log
-from hil.nodeconfig import NodeConfig
-from hil.session import design
+from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
+from hil.nodeconfig import NodeConfig, with_changes
+from hil.runtime.loop import close_all, wait_for
+from hil.scenario import load_scenario
+from hil.session import design, memory_buses
+from hil.session import open_log as open_node_log
+from plant_emulator.node import EmulatorNode
 
 REFERENCE = Path(__file__).parents[2] / "files" / "logs" / "reference_controller.mcap"
 
@@ -51,3 +59,56 @@ def test_cli_pass_and_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert main(["log", "check-controller", str(bad)]) == 1
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and "\n" not in err
+
+
+def _log_with_overruns(out: Path, totals: list[int], window_s: float) -> None:
+    """A controller log of the embedded pair where the loop reports ``totals`` (one per cycle
+    from cycle 60, the controller RUNNING), as a real-time loop does; stops at a fault."""
+    cfg = with_changes(
+        NodeConfig(),
+        loop={"mode": "lockstep"},
+        scenario={"duration": 1.0},
+        limits={"overrun_budget": 3, "overrun_window": window_s},
+    )
+    rig = load_rig()
+    scenario = load_scenario("paper", rig.n_legs, 1.0)
+    net = MemoryNetwork()
+    log = open_node_log(cfg, "controller", out, None, {"mode": "test"})
+    emu = EmulatorNode(rig, cfg, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(rig, cfg, scenario, memory_buses(net, "controller"), design(cfg, rig), log)
+    period = cfg.loop.period_ns
+    try:
+        for k in range(60 + len(totals)):
+            if k >= 60:
+                ctl.note_overruns(totals[k - 60])
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * period, 0.01)
+                node.cycle(k, k * period)
+        assert ctl.overruns == totals[-1]
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+        log.close()  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(("window_s", "fault"), [(0.02, False), (0.0, True)])
+def test_missed_deadlines_replay_exactly(tmp_path: Path, window_s: float, fault: bool) -> None:
+    """Overruns as a real-time loop notes them: the replay sees them where the node did."""
+    spread = [k // 4 + 1 for k in range(100)]  # 3 in any 20 ms, 25 in all
+    _log_with_overruns(tmp_path, spread, window_s)
+    with open_log(tmp_path / "controller.mcap") as log:
+        topics = {t.topic: t.count for t in log.topics()}
+        loop = [r for _t, _ns, r in log.messages([CONTROLLER_LOOP_TOPIC])]
+        heartbeats = [
+            r for _t, _ns, r in log.messages(["/decoded/CTRL_HEARTBEAT"]) if r["CycleOverruns"]
+        ]
+        events = [r["message"] for _t, _ns, r in log.messages(["/events"])]
+        report = check_controller(log)
+    assert topics[CONTROLLER_LOOP_TOPIC] == 25  # one record per cycle whose total grew
+    assert [r["overruns"] for r in loop] == list(range(1, 26))
+    assert max(r["counted"] for r in loop) == (25 if fault else 3)
+    assert heartbeats  # the recorded heartbeats carry the totals: the replay must match them
+    assert any("CYCLE_OVERRUN" in e for e in events) is fault
+    assert report.ok, report.mismatches[:3]
+    assert report.identical == report.frames
