@@ -286,11 +286,14 @@ def test_real_time_tracks_like_lockstep_with_the_same_command_delay() -> None:
         )
         ctl.tracking = TrackingStats(RIG.n_legs, window_s=1.0)
         period = cfg.loop.period_ns
-        if mode == "lockstep":
-            _alternate(emu, ctl, period, None)
-        else:
-            rk = Ratekeeper(period, ManualClock(), catch_up=True)
-            serve_both(emu, ctl, period, rk, TimingStats())
+        try:
+            if mode == "lockstep":
+                _alternate(emu, ctl, period, None)
+            else:
+                rk = Ratekeeper(period, ManualClock(), catch_up=True)
+                serve_both(emu, ctl, period, rk, TimingStats())
+        finally:
+            close_all([*emu.buses.values(), *ctl.buses.values()])
         assert (ctl.mode, ctl.fault) == (Mode.SAFE, Fault.NONE)
         windows = ctl.tracking.summary()["max_abs_error_per_window_m"]
         late[mode] = max(windows["11-12"])
