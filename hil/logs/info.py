@@ -2,8 +2,8 @@
 
 Duration, topics and counts, frame rate of every (bus, id, direction) against its DBC period
 (from the DBCs attached to the log), events (check failures, faults, state changes, drops),
-controller mode changes, loop-period statistics and the tracking error max/RMS of each leg
-(from ``/controller/state``: ``e = y_ref - y``).
+controller mode changes, loop-period statistics, missed loop deadlines (``/controller/loop``)
+and the tracking error max/RMS of each leg (from ``/controller/state``: ``e = y_ref - y``).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from hil.errors import DbcError, HilError, LogFileError
 from hil.logs.dbcs import FrameDecoder, decoder_from_attachments
 from hil.logs.reader import LogFile, with_progress
 from hil.logs.schemas import (
+    CONTROLLER_LOOP_TOPIC,
     CONTROLLER_STATE_TOPIC,
     EVENTS_TOPIC,
     WRITER_STATS_METADATA,
@@ -104,6 +105,7 @@ class _Accumulator:
         self.loop = _IdStats()
         self.loop_sum_sq = 0.0
         self.max_lag_ns: int | None = None
+        self.overruns: dict[str, Any] | None = None  # from /controller/loop
 
     def add(self, topic: str, t_ns: int, rec: dict[str, Any]) -> None:
         bus = frame_topic_bus(topic)
@@ -117,6 +119,14 @@ class _Accumulator:
             self.event(t_ns, rec)
         elif topic == CONTROLLER_STATE_TOPIC:
             self.controller(t_ns, rec)
+        elif topic == CONTROLLER_LOOP_TOPIC:
+            seen = self.overruns
+            counted = int(rec["counted"])
+            self.overruns = {
+                "missed": int(rec["overruns"]),
+                "max_counted": counted if seen is None else max(seen["max_counted"], counted),
+                "last_t_s": (t_ns - self.start_ns) / 1e9,
+            }
 
     def event(self, t_ns: int, rec: dict[str, Any]) -> None:
         level = _level_name(rec.get("level", 0))
@@ -225,6 +235,7 @@ def summarize(
     out["writer_closed"] = bool(stats)
     out["mode_changes"] = acc.modes
     out["loop"] = _loop_row(acc.loop, acc.loop_sum_sq, acc.max_lag_ns)
+    out["overruns"] = acc.overruns
     out["tracking_after_s"] = after_s
     out["tracking"] = [
         {
@@ -345,6 +356,12 @@ def format_summary(s: dict[str, Any]) -> str:
             f"control loop: {lp['samples']} samples, mean {lp['mean_period_s'] * 1e3:.4g} ms, "
             f"std {lp['std_period_s'] * 1e3:.3g} ms, max {lp['max_period_s'] * 1e3:.4g} ms"
             + (f", max lag {lp['max_lag_s'] * 1e3:.3g} ms" if lp["max_lag_s"] is not None else "")
+        )
+    if s.get("overruns"):
+        ov = s["overruns"]
+        lines.append(
+            f"missed deadlines: {ov['missed']} (last at {ov['last_t_s']:.3f} s; at most "
+            f"{ov['max_counted']} within one limits.overrun_window)"
         )
     if s["tracking"]:
         lines.append(f"tracking error (t >= {s['tracking_after_s']:g} s):")

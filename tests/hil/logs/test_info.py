@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
 from hil.logs.info import format_summary, summarize
 from hil.logs.reader import open_log
+from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
+from hil.logs.writer import LogWriter
 
 from .conftest import AMPLITUDES_M, DURATION_S, Sample
 
@@ -68,3 +71,21 @@ def test_after_window_and_text(sample: Sample) -> None:
     assert late["tracking"][0]["samples"] == 1001
     text = format_summary(late)
     assert "OFF-RATE" in text and "valve 2 fault" in text and "leg 4" in text
+
+
+def test_missed_deadlines_from_the_loop_topic(tmp_path: Path) -> None:
+    path = tmp_path / "rt.mcap"
+    with LogWriter(path) as w:  # as a real-time controller writes them: totals that grew
+        for t_ms, total, counted in [(100, 1, 1), (102, 3, 3), (5000, 4, 1)]:
+            w.record(
+                CONTROLLER_LOOP_TOPIC, t_ms * 1_000_000, {"overruns": total, "counted": counted}
+            )
+    with open_log(path) as log:
+        s = summarize(log)
+    assert s["overruns"] == {"missed": 4, "max_counted": 3, "last_t_s": pytest.approx(4.9)}
+    assert "missed deadlines: 4 (last at 4.900 s; at most 3 within one" in format_summary(s)
+
+
+def test_no_loop_topic_no_missed_deadlines(figures: dict) -> None:
+    assert figures["overruns"] is None
+    assert "missed deadlines" not in format_summary(figures)
