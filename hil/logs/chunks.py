@@ -43,6 +43,8 @@ from mcap.records import (
 MAGIC: Final = b"\x89MCAP0\r\n"
 
 _MESSAGE_HEAD: Final = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, times
+_PACK_MESSAGE_HEAD: Final = _MESSAGE_HEAD.pack
+_MESSAGE_OPCODE: Final = int(Opcode.MESSAGE)  # a plain int: an enum member costs a lookup
 _MESSAGE_FIXED: Final = 2 + 4 + 8 + 8
 _INDEX_HEAD: Final = struct.Struct("<BQHI")  # opcode, length, channel, entries length
 _LITTLE: Final = sys.byteorder == "little"
@@ -142,8 +144,8 @@ class ChunkedWriter:
             index = self._index[channel_id] = array("Q")
         index.append(t_ns)
         index.append(len(chunk))
-        chunk += _MESSAGE_HEAD.pack(
-            Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, 0, t_ns, t_ns
+        chunk += _PACK_MESSAGE_HEAD(
+            _MESSAGE_OPCODE, _MESSAGE_FIXED + len(data), channel_id, 0, t_ns, t_ns
         )
         chunk += data
         if t_ns < self._chunk_start:

@@ -11,7 +11,7 @@ The log writer decodes every frame of a bus it was given a DBC for. cantools' ``
   integer conversion stays integer, as in cantools), and
 - a ``%``-template of the whole record with the JSON keys already in place,
 
-so a record costs two ``int.from_bytes``, a tuple of shifts and one string format. Values and
+so a record costs two ``int.from_bytes``, a tuple of shifts and one ``bytes`` format. Values and
 key order are those of ``FrameDecoder.decode`` followed by ``json.dumps`` (the writer's old
 path, and what ``hil log decode`` shows); ``repr`` of a float is exactly the text ``json``
 writes. Messages this cannot express (multiplexed, float signals) and payloads whose length is
@@ -101,8 +101,10 @@ def compile_message(message: Any, bus: str) -> RecordFn | None:
     if "be" in words:
         lines.append('    be = int.from_bytes(data, "big")')
     values = "".join(f", {e}" for e, _w in exprs)
-    lines.append(f"    return (TEMPLATE % (t_ns{values})).encode()")
-    scope: dict[str, Any] = {"TEMPLATE": template}
+    lines.append(f"    return TEMPLATE % (t_ns{values})")
+    # a bytes template: %r of bytes is ascii(), the same text as repr() for ints and floats,
+    # and the keys are json.dumps output (ASCII): the record without a str.encode per frame
+    scope: dict[str, Any] = {"TEMPLATE": template.encode("ascii")}
     exec("\n".join(lines), scope)  # the source is built above from DBC numbers only
     fn: RecordFn = scope["record"]
     return fn

@@ -80,6 +80,31 @@ def frame_json(
     ).encode()
 
 
+def frame_template(prefix: str, flags: int, length: int) -> bytes:
+    """The `frame_json` record as a ``bytes`` %-template, for a payload of ``length`` bytes.
+
+    ``frame_template(prefix, flags, len(data)) % (t_ns, arbitration_id, dlc, *data)`` is
+    ``frame_json(prefix, t_ns, arbitration_id, data, flags, dlc)`` when ``t_ns``,
+    ``arbitration_id`` and ``dlc`` are exact ints and ``data`` is bytes (``%d`` of an int is
+    its ``str``); one format instead of a join, an f-string and an encode.
+
+    Parameters
+    ----------
+    prefix : str
+        `record_prefix` of the frame's bus and channel.
+    flags : int
+        Flag word (only its low 7 bits enter the record, as in `frame_json`).
+    length : int
+        Payload length [bytes].
+    """
+    payload = ",".join(["%d"] * length)
+    text = (
+        f'{prefix.replace("%", "%%")}%d,"id":%d,{_FLAG_TEXT[flags & 127]},'
+        f'"dlc":%d,"data":[{payload}]}}'
+    )
+    return text.encode()
+
+
 def frame_from_record(record: dict[str, Any]) -> can.Message:
     """The `can.Message` of a ``hil.CanFrame`` record (timestamp in seconds, channel = bus).
 

@@ -197,7 +197,14 @@ def serve(
             body = None if head is None else _read_exact(fd_in, _LENGTH.unpack(head)[0])
             if body is None:
                 break  # the parent is gone: finish with what arrived
-            for item in pickle.loads(body):
+            items = pickle.loads(body)
+            i, n = 0, len(items)
+            while i < n:
+                i = sink.handle_many(items, i)  # the frames and JSON records up to the next
+                if i == n:  # item of another tag
+                    break
+                item = items[i]
+                i += 1
                 tag = item[0]
                 if tag == FINISH:
                     stats = item[1]

@@ -44,6 +44,11 @@ _T_END: Final = 1 << 64
 _T_HEAD: Final = '{"t_ns":%d'
 _ENCODE: Final = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 _UNSEEN: Final[Any] = object()
+_NOT_DECODED: Final = frames.ERROR | frames.REMOTE
+
+_Bus = tuple[str, int, str, FrameDecoder | None, dict[int, bytes]]
+"""Per (bus, channel): record prefix, MCAP channel, bus name, decoder or None, and the
+`hil.logs.frames.frame_template` per ``flags & 127 | len(data) << 7``."""
 
 
 class Sink:
@@ -75,7 +80,7 @@ class Sink:
         self.channels: dict[int, tuple[int, str]] = {}  # our id -> (mcap channel id, topic)
         self.topics: dict[int, str] = {}  # mcap channel id -> topic
         self.frame_channels: dict[str, int] = {}
-        self.buses: dict[tuple[str, str], tuple[str, int, str, FrameDecoder | None]] = {}
+        self.buses: dict[tuple[str, str], _Bus] = {}
         self.decoders: dict[str, FrameDecoder] = {}
         self.compiled: dict[tuple[str, int, int], tuple[int, RecordFn | None, Any] | None] = {}
         self.frame_schema = 0
@@ -120,6 +125,74 @@ class Sink:
         except Exception as err:  # one bad item must not stop the log
             self.failed(item, f"{type(err).__name__}: {err}")
 
+    def handle_many(self, items: list[tuple[Any, ...]], start: int = 0) -> int:
+        """`handle` the ``FRAME`` and ``JSON`` items from ``items[start]`` on, up to the first
+        item of another tag; returns its index (``len(items)`` if none).
+
+        The same records, in the same order, and the same error handling as `handle` item by
+        item (a bad item is counted and reported once per topic, the log goes on). A frame
+        whose bus, payload template and message are known and whose fields have the types
+        the loop queues (int time, identifier, flags and DLC, bytes payload) is written here
+        inline: its record from a `hil.logs.frames.frame_template` (cached per bus, flags
+        and length), its ``/decoded`` record from the compiled function; anything else (the
+        first frame of a bus, a bad item, the cantools path) goes through `handle`, or the
+        decoding tail of `frame`, unchanged.
+        """
+        buses = self.buses
+        compiled_get = self.compiled.get
+        add = self.mcap.add_message
+        handle = self.handle
+        for i in range(start, len(items)):
+            item = items[i]
+            tag = item[0]
+            if tag != FRAME:
+                if tag == JSON:
+                    handle(item)
+                    continue
+                return i
+            if len(item) != 8:
+                handle(item)
+                continue
+            _tag, bus, channel, t_ns, ident, data, flags, dlc = item
+            cached = None
+            if (
+                type(t_ns) is int
+                and 0 <= t_ns < _T_END
+                and type(ident) is int
+                and type(flags) is int
+                and type(dlc) is int
+                and type(data) is bytes
+            ):
+                try:  # noqa: SIM105 - a try costs nothing here, contextlib.suppress a call
+                    cached = buses.get((bus, channel))
+                except TypeError:  # unhashable: `handle` reports it as before
+                    pass
+            if cached is None:
+                handle(item)
+                continue
+            prefix, cid, safe, decoder, templates = cached
+            shape = flags & 127 | len(data) << 7
+            template = templates.get(shape)
+            if template is None:
+                template = templates[shape] = frames.frame_template(prefix, flags, len(data))
+            try:
+                add(cid, t_ns, template % (t_ns, ident, dlc, *data))
+                self.last_t_ns = t_ns
+                if decoder is None or flags & _NOT_DECODED:
+                    continue
+                compiled = compiled_get((safe, ident, flags & frames.EXTENDED))
+                if compiled is not None and compiled[1] is not None:
+                    record = compiled[1](t_ns, data)
+                    if record is not None:
+                        add(compiled[0], t_ns, record)
+                        continue
+                self._decode(safe, t_ns, ident, data, flags, decoder)
+            except OSError:
+                raise
+            except Exception as err:  # as in `handle`
+                self.failed(item, f"{type(err).__name__}: {err}")
+        return len(items)
+
     def failed(self, item: tuple[Any, ...], why: str) -> None:
         """Count an item that cannot be written; the first of its topic gets a ``fault``."""
         self.errors += 1
@@ -149,12 +222,17 @@ class Sink:
         cached = self.buses.get((bus, channel))
         if cached is None:
             cached = self._new_bus(bus, channel)
-        prefix, cid, safe, decoder = cached
-        add = self.mcap.add_message
-        add(cid, t_ns, frames.frame_json(prefix, t_ns, ident, data, flags, dlc))
+        prefix, cid, safe, decoder, _templates = cached
+        self.mcap.add_message(cid, t_ns, frames.frame_json(prefix, t_ns, ident, data, flags, dlc))
         self.last_t_ns = t_ns
-        if decoder is None or flags & (frames.ERROR | frames.REMOTE):
+        if decoder is None or flags & _NOT_DECODED:
             return
+        self._decode(safe, t_ns, ident, data, flags, decoder)
+
+    def _decode(
+        self, safe: str, t_ns: int, ident: int, data: bytes, flags: int, decoder: FrameDecoder
+    ) -> None:
+        """The ``/decoded`` record of a frame written on bus ``safe`` (if its DBC has it)."""
         key = (safe, ident, flags & frames.EXTENDED)
         compiled = self.compiled.get(key, _UNSEEN)
         if compiled is _UNSEEN:
@@ -164,7 +242,7 @@ class Sink:
         decoded_cid, record_fn, _msg = compiled
         record = record_fn(t_ns, data) if record_fn is not None else None
         if record is not None:
-            add(decoded_cid, t_ns, record)
+            self.mcap.add_message(decoded_cid, t_ns, record)
             return
         decoded = decoder.decode(safe, ident, bool(flags & frames.EXTENDED), data)
         if decoded is not None:
@@ -183,7 +261,7 @@ class Sink:
         self.compiled[key] = compiled
         return compiled
 
-    def _new_bus(self, bus: str, channel: str) -> tuple[str, int, str, FrameDecoder | None]:
+    def _new_bus(self, bus: str, channel: str) -> _Bus:
         safe = bus_name(bus)
         topic = frame_topic(safe)
         cid = self.frame_channels.get(safe)
@@ -195,7 +273,8 @@ class Sink:
             cid = self.mcap.register_channel(topic, MESSAGE_ENCODING, self.frame_schema)
             self.frame_channels[safe] = cid
             self.topics[cid] = topic
-        cached = (frames.record_prefix(safe, channel), cid, safe, self.decoders.get(safe))
+        prefix = frames.record_prefix(safe, channel)
+        cached: _Bus = (prefix, cid, safe, self.decoders.get(safe), {})
         self.buses[(bus, channel)] = cached
         return cached
 

@@ -38,3 +38,21 @@ def test_flags_of_with_rx_override() -> None:
     msg = can.Message(arbitration_id=1, is_extended_id=False, is_rx=True)
     assert frames.flags_of(msg) == 0
     assert frames.flags_of(msg, rx=False) == frames.TX
+
+
+@given(
+    ident=st.integers(0, 0x1FFFFFFF),
+    data=st.binary(max_size=64),
+    flags=st.integers(-300, 300),
+    t_ns=st.integers(0, 2**64 - 1),
+    dlc=st.integers(0, 15),
+    bus=st.text(max_size=6),
+    channel=st.text(max_size=6),
+)
+def test_frame_template_is_frame_json(
+    ident: int, data: bytes, flags: int, t_ns: int, dlc: int, bus: str, channel: str
+) -> None:
+    prefix = frames.record_prefix(bus, channel)
+    template = frames.frame_template(prefix, flags, len(data))
+    expected = frames.frame_json(prefix, t_ns, ident, data, flags, dlc)
+    assert template % (t_ns, ident, dlc, *data) == expected
