@@ -54,6 +54,7 @@ VALVE_MODES = tuple(ValveMode)
 """`ValveMode` by value (the parser's range check keeps ``Mode`` within its value table)."""
 VALVE_STATE_NAMES = tuple(s.name for s in ValveState)
 """`ValveState` names by value (0..4), for ``/emulator/truth`` (cheaper than ``.name``)."""
+_OK = FrameResult.OK  # bound once: an enum member lookup costs ~10x a global's
 
 
 @dataclass
@@ -123,6 +124,10 @@ class EmulatorNode:
         hb = self.db["valves"].get_message_by_name("CTRL_HEARTBEAT")
         self.hb_id = hb.frame_id
         self.hb_every = self._every(hb.cycle_time)
+        # what `expected` returns (read-only mappings, built once): the commands, with or
+        # without the heartbeat
+        self._expect_cmds = {"valves": self.cmd_ids}
+        self._expect_cmds_hb = {"valves": self.cmd_ids | {self.hb_id}}
         self.estop_every = self._every(self.db["sensors"].get_message_by_name("ESTOP").cycle_time)
         legs = scenario.legs[: self.n]
         #: the legs' load sinusoids (amplitude, omega, phase, offset) as floats, leg by leg
@@ -149,6 +154,11 @@ class EmulatorNode:
         self.supply_factor = 1.0
         self.spool_limit = rig.valve.spool_limit
         self.drivers = [DriverState() for _ in range(self.n)]
+        #: the drivers' state names for ``/emulator/truth``: a new list when one changes, else
+        #: the same (never modified: records queued for the log share it)
+        self.valve_state_names = [VALVE_STATE_NAMES[d.state] for d in self.drivers]
+        self._to_pct = 100.0 / self.spool_limit  # spool position m -> % of x_v,max
+        self._half_period_ns = self.period_ns / 2
         self.pending: list[ValveCommand | None] = [None] * self.n
         #: the drivers' spool targets of the last step, m (a new list each step)
         self.spool_targets: list[float] = [0.0] * self.n
@@ -199,36 +209,31 @@ class EmulatorNode:
         """In lockstep: the controller's frames of the previous step."""
         if step == 0:
             return {}
-        ids = set(self.cmd_ids)
-        if (step - 1) % self.hb_every == 0:
-            ids.add(self.hb_id)
-        return {"valves": frozenset(ids)}
+        return self._expect_cmds_hb if (step - 1) % self.hb_every == 0 else self._expect_cmds
 
     def on_frame(self, bus: str, msg: can.Message, t_ns: int) -> None:
         """Check a received frame; a valid valve command is kept for the drivers."""
-        self.rec.frame(bus, msg, t_ns, tx=False)
-        self.counters.frames_received += 1
-        result = self.parser.update(msg, t_ns)
-        if result is not FrameResult.OK:
-            self.counters.frames_rejected += 1
+        self.rec.frame(bus, msg, t_ns, False)
+        counters = self.counters
+        counters.frames_received += 1
+        parser = self.parser
+        result = parser.update(msg, t_ns)
+        if result is not _OK:
+            counters.frames_rejected += 1
             reason = result.name
-            self.counters.rejected_by_reason[reason] = (
-                self.counters.rejected_by_reason.get(reason, 0) + 1
-            )
-            return
-        if msg.arbitration_id == self.hb_id:
-            self._heartbeat(t_ns)
+            counters.rejected_by_reason[reason] = counters.rejected_by_reason.get(reason, 0) + 1
             return
         leg = self.id_to_leg.get(msg.arbitration_id)
-        if leg is None:
-            return
-        v = self.parser.values(self.cmd_names[leg])
-        if v is not None:  # valid (debounced) commands only
-            self.pending[leg] = ValveCommand(
-                setpoint=float(v["SpoolSetpoint"]) / 100.0 * self.spool_limit,
-                enable=bool(v["Enable"]),
-                mode=VALVE_MODES[int(v["Mode"])],
-            )
+        if leg is not None:
+            v = parser.values(self.cmd_names[leg])
+            if v is not None:  # valid (debounced) commands only
+                self.pending[leg] = ValveCommand(  # setpoint, enable, mode
+                    float(v["SpoolSetpoint"]) / 100.0 * self.spool_limit,
+                    bool(v["Enable"]),
+                    VALVE_MODES[int(v["Mode"])],
+                )
+        elif msg.arbitration_id == self.hb_id:
+            self._heartbeat(t_ns)
 
     def _heartbeat(self, t_ns: int) -> None:
         """The controller's state: SAFE ends the run, the first RUNNING starts the load."""
@@ -271,12 +276,16 @@ class EmulatorNode:
         """Step the valve drivers to ``t_ns`` with the pending commands; their spool targets."""
         drivers, pending, watchdog_ns = self.drivers, self.pending, self.watchdog_ns
         targets = [0.0] * self.n
+        changed = False
         for i, before in enumerate(drivers):
             after, targets[i] = driver_step(before, pending[i], t_ns, watchdog_ns)
             drivers[i] = after
             pending[i] = None
             if after.state is not before.state:
                 self._transition(i, before.state, after, t_ns)
+                changed = True
+        if changed:
+            self.valve_state_names = [VALVE_STATE_NAMES[d.state] for d in drivers]
         return targets
 
     def _transition(self, i: int, before: ValveState, after: DriverState, t_ns: int) -> None:
@@ -302,8 +311,9 @@ class EmulatorNode:
     def _update(self, t_ns: int) -> list[list[float]]:
         """Drivers, faults and plant over ``[t_(k-1), t_k]``; the new state as rows.
 
-        On Python floats: every list built here is new and never modified afterwards (the
-        truth record queued for the log keeps its numbers).
+        On Python floats: no list of the truth record is modified afterwards (the record
+        queued for the log keeps its numbers); each is new, or one that no step changes
+        (`valve_state_names` until a state changes, ``F_rest``).
         """
         self.spool_targets = targets = self._drive(t_ns)
         if self.tampering:  # else no fault: the targets as they are, the supply unchanged
@@ -319,10 +329,10 @@ class EmulatorNode:
         if self.load_t0_ns is None:  # nothing moves yet: no dynamic load
             F_L = self.F_rest
         else:
-            t_mid = (t_ns - self.period_ns / 2 - self.load_t0_ns) / 1e9
+            t_mid = (t_ns - self._half_period_ns - self.load_t0_ns) / 1e9
             F_L = self.load_forces(t_mid)
         plant = self.plant
-        extra: dict[str, Any] = {}
+        extra: dict[str, Any] | None = None
         if isinstance(plant, CoupledPlant):  # the load is the platform's reaction
             plant.advance(np.array(applied), self.period_s)
             F_L = plant.leg_forces().tolist()
@@ -333,22 +343,20 @@ class EmulatorNode:
             rows = plant.advance_lists(applied, F_L, self.period_s)
         self.counters.clamp_events = plant.clamp_events
         y, ydot, p1, p2, xv, _ = plant.x.T.tolist()
-        self.rec.record(
-            TRUTH_TOPIC,
-            t_ns,
-            {
-                "t": t_ns / 1e9,
-                "y": y,
-                "ydot": ydot,
-                "p1": p1,
-                "p2": p2,
-                "xv": xv,
-                "F_L": F_L,
-                "spool_target": self.spool_targets,
-                "valve_state": [VALVE_STATE_NAMES[d.state] for d in self.drivers],
-                **extra,
-            },
-        )
+        record = {
+            "t": t_ns / 1e9,
+            "y": y,
+            "ydot": ydot,
+            "p1": p1,
+            "p2": p2,
+            "xv": xv,
+            "F_L": F_L,
+            "spool_target": self.spool_targets,
+            "valve_state": self.valve_state_names,
+        }
+        if extra is not None:
+            record.update(extra)
+        self.rec.record(TRUTH_TOPIC, t_ns, record)
         return rows
 
     def load_forces(self, t_s: float) -> list[float]:
@@ -403,11 +411,13 @@ class EmulatorNode:
 
     def _write(self, step: int, t_ns: int, rows: list[list[float]]) -> None:
         """The status and sensor frames of the state ``rows`` (`Plant.x` as lists) at ``t_ns``."""
-        if self.tampering:
-            for bus, msg in self.faults.extra_frames(t_ns, self.period_ns):  # bus flood
-                self._put(bus, msg, t_ns)
-        to_pct = 100.0 / self.spool_limit
-        send = self._send if self.tampering else self._send_plain
+        if not self.tampering:
+            self._write_plain(step, t_ns, rows)
+            return
+        for bus, msg in self.faults.extra_frames(t_ns, self.period_ns):  # bus flood
+            self._put(bus, msg, t_ns)
+        to_pct = self._to_pct
+        send = self._send
         for name, d, row in zip(self.status_names, self.drivers, rows, strict=True):
             spool_pct = min(max(row[4] * to_pct, -100.0), 100.0)
             values = {"SpoolActual": spool_pct, "State": int(d.state), "FaultCode": int(d.fault)}
@@ -419,16 +429,56 @@ class EmulatorNode:
         # each reading clipped to its signal's DBC range: np.clip(meas, lows, highs) leg
         # by leg in floats (same values, NaN included, without numpy's per-call overhead)
         (ylo, vlo, p1lo, p2lo), (yhi, vhi, p1hi, p2hi) = self.meas_bounds
-        if self.tampering:  # stuck, drift, noise
-            meas = self.faults.measurements(t_ns, self.plant.x[:, :4]).tolist()
-        else:
-            meas = rows
+        meas = self.faults.measurements(t_ns, self.plant.x[:, :4]).tolist()  # stuck, drift, noise
         for (pos, pres), m in zip(self.sensor_names, meas, strict=True):
             y, ydot, p1, p2 = m[0], m[1], m[2], m[3]
             position, velocity = min(max(y, ylo), yhi), min(max(ydot, vlo), vhi)
             send("sensors", pos, {"Position": position, "Velocity": velocity, "Status": 0}, t_ns)
             p1, p2 = min(max(p1, p1lo), p1hi), min(max(p2, p2lo), p2hi)
             send("sensors", pres, {"P1": p1, "P2": p2, "Status": 0}, t_ns)
+
+    def _write_plain(self, step: int, t_ns: int, rows: list[list[float]]) -> None:
+        """`_write` without faults planned: the frames go out as packed, a loop per bus.
+
+        The same frames in the same order as `_write` through `_send_plain` (status, ESTOP,
+        sensors), without a call per frame: each packed, sent and logged in place. One values
+        dict per message kind, every signal overwritten before each pack (`Packer.pack` only
+        reads it during the call; the frames it returns are new). The clipping is
+        ``min(max(x, lo), hi)`` written as comparisons: the same value for ``lo <= hi`` (NaN
+        passes through both ways, and a value equal to a bound is kept as it is).
+        """
+        log = self.rec.frame
+        pack, send = self.packer["valves"].pack, self.buses["valves"].send
+        to_pct = self._to_pct
+        status: dict[str, float] = {"SpoolActual": 0.0, "State": 0, "FaultCode": 0}
+        for name, d, row in zip(self.status_names, self.drivers, rows, strict=True):
+            pct = row[4] * to_pct
+            status["SpoolActual"] = -100.0 if pct < -100.0 else 100.0 if pct > 100.0 else pct
+            status["State"], status["FaultCode"] = int(d.state), int(d.fault)
+            msg = pack(name, status, t_ns)
+            send(msg)
+            log("valves", msg, t_ns, True)
+        if step % self.estop_every == 0:  # every few cycles: the readable path
+            stop = {"StopRequest": int(self.faults.estop(t_ns))}
+            for bus in ("sensors", "valves"):
+                self._send_plain(bus, "ESTOP", stop, t_ns)
+        (ylo, vlo, p1lo, p2lo), (yhi, vhi, p1hi, p2hi) = self.meas_bounds
+        pack, send = self.packer["sensors"].pack, self.buses["sensors"].send
+        pos_values: dict[str, float] = {"Position": 0.0, "Velocity": 0.0, "Status": 0}
+        pres_values: dict[str, float] = {"P1": 0.0, "P2": 0.0, "Status": 0}
+        for (pos, pres), row in zip(self.sensor_names, rows, strict=True):
+            y, ydot, p1, p2 = row[0], row[1], row[2], row[3]
+            pos_values["Position"] = ylo if y < ylo else yhi if y > yhi else y
+            pos_values["Velocity"] = vlo if ydot < vlo else vhi if ydot > vhi else ydot
+            msg = pack(pos, pos_values, t_ns)
+            send(msg)
+            log("sensors", msg, t_ns, True)
+            pres_values["P1"] = p1lo if p1 < p1lo else p1hi if p1 > p1hi else p1
+            pres_values["P2"] = p2lo if p2 < p2lo else p2hi if p2 > p2hi else p2
+            msg = pack(pres, pres_values, t_ns)
+            send(msg)
+            log("sensors", msg, t_ns, True)
+        self.counters.frames_sent += 3 * self.n  # the ESTOP frames counted by _send_plain
 
     def summary(self) -> dict[str, Any]:
         """Counters and the final state, for the node's summary line."""

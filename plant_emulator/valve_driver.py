@@ -48,6 +48,17 @@ class ValveMode(IntEnum):
     HOLD = 2
 
 
+# the members driver_step compares with, bound once (a class attribute lookup on an enum
+# costs ~10x a global's, and it runs for every valve every cycle)
+_INIT, _DISABLED, _ENABLED, _FAULT = (
+    ValveState.INIT,
+    ValveState.DISABLED,
+    ValveState.ENABLED,
+    ValveState.FAULT,
+)
+_NO_FAULT, _CMD_TIMEOUT = ValveFault.NONE, ValveFault.CMD_TIMEOUT
+_MODE_DISABLED, _SPOOL_POSITION = ValveMode.DISABLED, ValveMode.SPOOL_POSITION
+
 # ValveCommand and DriverState are values: nothing modifies one after it is built (driver_step
 # returns a new state). They are not frozen only because the emulator builds 8 of them per
 # 2 ms cycle and a frozen dataclass's __init__ costs ~3x a plain one (object.__setattr__).
@@ -92,18 +103,19 @@ def driver_step(
         A driver in ENABLED without a valid command for longer than this goes to FAULT.
     """
     last = s.last_cmd_ns if cmd is None else t_ns
-    if s.state is ValveState.INIT:
-        return DriverState(ValveState.DISABLED, ValveFault.NONE, last), 0.0
-    if s.state is ValveState.FAULT:
+    state = s.state
+    if state is _INIT:
+        return DriverState(_DISABLED, _NO_FAULT, last), 0.0
+    if state is _FAULT:
         if cmd is not None and not cmd.enable:
-            return DriverState(ValveState.DISABLED, ValveFault.NONE, last), 0.0
-        return DriverState(ValveState.FAULT, s.fault, last), 0.0
-    if s.state is ValveState.ENABLED and (last is None or t_ns - last > watchdog_ns):
-        return DriverState(ValveState.FAULT, ValveFault.CMD_TIMEOUT, last), 0.0
+            return DriverState(_DISABLED, _NO_FAULT, last), 0.0
+        return DriverState(_FAULT, s.fault, last), 0.0
+    if state is _ENABLED and (last is None or t_ns - last > watchdog_ns):
+        return DriverState(_FAULT, _CMD_TIMEOUT, last), 0.0
     if cmd is None:
-        target = s.setpoint if s.state is ValveState.ENABLED else 0.0
-        return DriverState(s.state, s.fault, last, target), target
-    if not cmd.enable or cmd.mode is ValveMode.DISABLED:
-        return DriverState(ValveState.DISABLED, ValveFault.NONE, last), 0.0
-    target = cmd.setpoint if cmd.mode is ValveMode.SPOOL_POSITION else 0.0
-    return DriverState(ValveState.ENABLED, ValveFault.NONE, last, target), target
+        target = s.setpoint if state is _ENABLED else 0.0
+        return DriverState(state, s.fault, last, target), target
+    if not cmd.enable or cmd.mode is _MODE_DISABLED:
+        return DriverState(_DISABLED, _NO_FAULT, last), 0.0
+    target = cmd.setpoint if cmd.mode is _SPOOL_POSITION else 0.0
+    return DriverState(_ENABLED, _NO_FAULT, last, target), target

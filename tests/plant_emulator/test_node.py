@@ -16,24 +16,27 @@ from hil.can.membus import MemoryNetwork
 from hil.config import load_rig
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all
+from hil.runtime.recorder import MemoryRecorder
 from hil.scenario import LegScenario, Scenario, load_scenario
 from hil.session import memory_buses
 from plant_emulator.hydraulics import P1, P2, XV, YDOT, Y
-from plant_emulator.node import VALVE_MODES, EmulatorNode
-from plant_emulator.valve_driver import ValveMode
+from plant_emulator.node import TRUTH_TOPIC, VALVE_MODES, EmulatorNode
+from plant_emulator.valve_driver import DriverState, ValveCommand, ValveFault, ValveMode, ValveState
 
 RIG = load_rig()
 CFG = with_changes(NodeConfig(), loop={"mode": "lockstep"})
 
 
 @contextmanager
-def _node(scenario: Scenario) -> Iterator[tuple[EmulatorNode, dict[str, can.BusABC]]]:
+def _node(
+    scenario: Scenario, recorder: MemoryRecorder | None = None
+) -> Iterator[tuple[EmulatorNode, dict[str, can.BusABC]]]:
     """An emulator on in-process buses and the controller's side of them (shut down after)."""
     net = MemoryNetwork()
     buses = memory_buses(net, "emulator")
     peer = memory_buses(net, "controller")
     try:
-        yield EmulatorNode(RIG, CFG, scenario, buses), peer
+        yield EmulatorNode(RIG, CFG, scenario, buses, recorder), peer
     finally:
         close_all([*buses.values(), *peer.values()])
 
@@ -104,3 +107,79 @@ def test_valve_modes_cover_the_mode_signal_range() -> None:
     assert sig.minimum == 0 and sig.maximum is not None
     for value in range(int(sig.maximum) + 1):
         assert VALVE_MODES[value] is ValveMode(value)
+
+
+def _received(peer: dict[str, can.BusABC]) -> list[tuple[str, int, bytes]]:
+    """The frames waiting on the controller's side, bus by bus, in order."""
+    out = []
+    for role in ("valves", "sensors"):
+        while (msg := peer[role].recv(0.0)) is not None:
+            out.append((role, msg.arbitration_id, bytes(msg.data)))
+    return out
+
+
+def test_frames_without_faults_are_those_of_the_fault_path() -> None:
+    """With no fault planned the node takes its fast path (`EmulatorNode._write_plain`); the
+    readable path through `FaultPlan.tamper` (an empty plan passes every frame as packed)
+    sends and logs the same frames bit for bit, in the same order, also at, beyond and on
+    both sides of zero of each signal's range (the clipping) and in every valve state."""
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    lim = RIG.valve.spool_limit
+    (ylo, vlo, p1lo, p2lo), (yhi, vhi, p1hi, p2hi) = (-8.0, -3.2, -1e5, -1e5), (8.0, 3.2, 5e7, 5e7)
+    cases = [  # per leg: y, ydot, p1, p2, x_v
+        [[ylo, vlo, p1lo, p2lo, -lim], [yhi, vhi, p1hi, p2hi, lim], [0.0] * 5, [-0.0] * 5],
+        [
+            [ylo - 1e-9, vlo - 1.0, p1lo - 1.0, -math.inf, -1.5 * lim],
+            [yhi + 1e-9, vhi + 1.0, p1hi + 1.0, math.inf, 1.5 * lim],
+            [-math.inf, math.inf, 1e6, 2e6, -1e-300],
+            [1.25, -0.5, 3e6, 4e6, 0.3 * lim],
+        ],
+    ]
+    states = [
+        DriverState(ValveState.ENABLED, ValveFault.NONE, 0, 0.001),
+        DriverState(ValveState.FAULT, ValveFault.CMD_TIMEOUT, 0),
+        DriverState(ValveState.DISABLED),
+        DriverState(ValveState.SAFE, ValveFault.SUPPLY_LOW),
+    ]
+    logs: list[list[Any]] = []
+    for readable in (False, True):
+        rec = MemoryRecorder()
+        with _node(scenario, rec) as (node, peer):
+            assert node.tampering is False  # no fault planned: the fast path
+            node.tampering = readable
+            node.drivers[:] = states
+            got: list[Any] = []
+            for step in range(2 * node.estop_every + 1):  # the ESTOP frames too
+                for leg, row in enumerate(cases[step % len(cases)]):
+                    node.plant.x[leg, [Y, YDOT, P1, P2, XV]] = row
+                node._write(step, step * CFG.loop.period_ns, node.plant.x.tolist())
+                got += _received(peer)
+            got += [(b, m.arbitration_id, bytes(m.data), t, tx) for b, m, t, tx in rec.frames]
+            logs.append([got, node.counters.frames_sent])
+    fast, readable_path = logs
+    assert fast == readable_path
+    assert fast[1] == 3 * 2 + 3 * RIG.n_legs * (2 * node.estop_every + 1)  # 3 ESTOP steps
+    assert len(fast[0]) == 2 * fast[1]  # received once, logged once
+
+
+def test_truth_names_each_valve_state_and_keeps_its_lists() -> None:
+    """``/emulator/truth``'s ``valve_state`` is the drivers' states every step (INIT ->
+    DISABLED -> ENABLED -> FAULT by the watchdog), and no list handed to the recorder
+    changes afterwards (the log holds them until it is written)."""
+    rec = MemoryRecorder()
+    period_ns = CFG.loop.period_ns
+    with _node(load_scenario("paper", RIG.n_legs, 1.0), rec) as (node, _):
+        seen = []
+        for step in range(40):
+            if 2 <= step < 10:  # valid commands, then none: the watchdog trips
+                node.pending[:] = [ValveCommand(0.0, True, ValveMode.SPOOL_POSITION)] * RIG.n_legs
+            node.cycle(step, step * period_ns)
+            seen.append([d.state.name for d in node.drivers])
+        truth = [data for topic, _, data in rec.records if topic == TRUTH_TOPIC]
+        snapshot = [{k: list(v) for k, v in r.items() if isinstance(v, list)} for r in truth]
+        for step in range(40, 60):
+            node.cycle(step, step * period_ns)
+    assert [r["valve_state"] for r in truth] == seen[1:]  # step 0 has no update
+    assert {"DISABLED", "ENABLED", "FAULT"} <= {name for names in seen for name in names}
+    for r, before in zip(truth, snapshot, strict=True):
+        assert {k: v for k, v in r.items() if isinstance(v, list)} == before
