@@ -141,6 +141,7 @@ class Sink:
         buses = self.buses
         compiled_get = self.compiled.get
         add = self.mcap.add_message
+        pair = self.mcap.add_pair
         handle = self.handle
         for i in range(start, len(items)):
             item = items[i]
@@ -176,17 +177,26 @@ class Sink:
             if template is None:
                 template = templates[shape] = frames.frame_template(prefix, flags, len(data))
             try:
-                add(cid, t_ns, template % (t_ns, ident, dlc, *data))
-                self.last_t_ns = t_ns
-                if decoder is None or flags & _NOT_DECODED:
-                    continue
-                compiled = compiled_get((safe, ident, flags & frames.EXTENDED))
-                if compiled is not None and compiled[1] is not None:
-                    record = compiled[1](t_ns, data)
-                    if record is not None:
-                        add(compiled[0], t_ns, record)
-                        continue
-                self._decode(safe, t_ns, ident, data, flags, decoder)
+                text = template % (t_ns, ident, dlc, *data)
+                if decoder is not None and not flags & _NOT_DECODED:
+                    compiled = compiled_get((safe, ident, flags & frames.EXTENDED))
+                    if compiled is not None and compiled[1] is not None:
+                        try:  # both records in one call, the frame's first if this fails
+                            record = compiled[1](t_ns, data)
+                        except Exception:
+                            add(cid, t_ns, text)
+                            self.last_t_ns = t_ns
+                            raise
+                        if record is not None:
+                            pair(t_ns, cid, text, compiled[0], record)
+                            self.last_t_ns = t_ns
+                            continue
+                    add(cid, t_ns, text)
+                    self.last_t_ns = t_ns
+                    self._decode(safe, t_ns, ident, data, flags, decoder)
+                else:
+                    add(cid, t_ns, text)
+                    self.last_t_ns = t_ns
             except OSError:
                 raise
             except Exception as err:  # as in `handle`

@@ -138,3 +138,32 @@ def test_empty_log_is_valid() -> None:
     summary = reader.get_summary()
     assert summary is not None and [c.topic for c in summary.channels.values()] == ["/x"]
     assert w.message_count(1) == 0
+
+
+@pytest.mark.parametrize("chunk_size", [1, 100, 250, 700, 1 << 20])
+def test_add_pair_is_two_add_messages(chunk_size: int) -> None:
+    """Same file, chunks closing after the first, the second or neither message of a pair."""
+    rnd = random.Random(chunk_size)
+    pairs = [
+        (1000 + rnd.randrange(-30, 300), bytes(rnd.randrange(90)), bytes(rnd.randrange(90)))
+        for _ in range(200)
+    ]
+    files = []
+    for paired in (False, True):
+        out = io.BytesIO()
+        w = ChunkedWriter(out, chunk_size=chunk_size)
+        w.start("hil", "test")
+        w.register_schema("s", "jsonschema", b"{}")
+        for topic in ("/a", "/b", "/c"):
+            w.register_channel(topic, "json", 1)
+        for k, (t, first, second) in enumerate(pairs):
+            cid = 1 + k % 2
+            if paired:
+                w.add_pair(t, cid, first, 3, second)
+            else:
+                w.add_message(cid, t, first)
+                w.add_message(3, t, second)
+        assert [w.message_count(c) for c in (1, 2, 3)] == [100, 100, 200]
+        w.finish()
+        files.append(out.getvalue())
+    assert files[0] == files[1]
