@@ -42,6 +42,7 @@ RK4_OSC_SAFETY: Final = 1.0
 period, a relative RK4 error below ``(omega dt)^5 / 120 < 1 %`` per step and well inside the
 stability limit 2.83 on the imaginary axis."""
 
+_INF: Final = math.inf
 RELIEF_MARGIN: Final = 0.1
 """Pressures are clamped at ``p_s + RELIEF_MARGIN (p_s - p_0)``: a stand-in relief valve."""
 
@@ -151,6 +152,15 @@ def _check_legs(name: str, a: object, n: int) -> FloatArray:
     if not all(map(math.isfinite, arr.tolist())):  # cheaper than numpy for a few legs
         raise ConfigError(f"{name}: must be finite, got {arr}")
     return arr
+
+
+def _check_lists(n: int, u_cmd: Sequence[float], F_L: Sequence[float]) -> None:
+    """`Plant.advance_lists`' inputs one by one: ConfigError naming the first bad one."""
+    for name, values in (("u_cmd", u_cmd), ("F_L", F_L)):
+        if len(values) != n:
+            raise ConfigError(f"{name}: expected {n} values, got {len(values)}")
+        if not all(map(math.isfinite, values)):
+            raise ConfigError(f"{name}: must be finite, got {list(values)}")
 
 
 def _check_duration(duration_s: float) -> None:
@@ -302,8 +312,8 @@ class Plant:
 
         The same integration as `advance` (which is built on it), for a caller that holds
         its numbers as floats (the emulator's cycle): no array in or out, the finiteness
-        checked with one sum per input (finite only if every value is; the values one by one
-        only when it is not).
+        checked with one sum of both inputs (finite only if every value is; the inputs value
+        by value only when it is not, which also names the bad one).
 
         Parameters
         ----------
@@ -325,12 +335,10 @@ class Plant:
             Wrong lengths, non-finite inputs or a negative duration.
         """
         n = self.n_legs
-        for name, values in (("u_cmd", u_cmd), ("F_L", F_L)):
-            if len(values) != n:
-                raise ConfigError(f"{name}: expected {n} values, got {len(values)}")
-            if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
-                raise ConfigError(f"{name}: must be finite, got {list(values)}")
-        _check_duration(duration_s)
+        if len(u_cmd) != n or len(F_L) != n or not math.isfinite(sum(u_cmd) + sum(F_L)):
+            _check_lists(n, u_cmd, F_L)  # raises unless the sum only overflowed
+        if not 0.0 <= duration_s < _INF:  # also NaN
+            _check_duration(duration_s)
         return self._advance(u_cmd, F_L, duration_s)
 
     def _advance(
@@ -338,7 +346,9 @@ class Plant:
     ) -> list[list[float]]:
         """`advance` on checked inputs: `x` updated in place; the new state as rows."""
         rows = self.x.tolist()
-        steps = self._substeps(duration_s)
+        last_s, steps = self._steps
+        if duration_s != last_s:
+            steps = self._substeps(duration_s)
         if steps:
             u = u_cmd if isinstance(u_cmd, list) else list(u_cmd)  # the kernel takes lists
             f = F_L if isinstance(F_L, list) else list(F_L)

@@ -473,8 +473,12 @@ def test_advance_lists_rejects_bad_inputs() -> None:
             plant.advance_lists([0.0, bad, 0.0, 0.0], [0.0] * 4, 1e-3)
         with pytest.raises(ConfigError, match="F_L: must be finite"):
             plant.advance_lists([0.0] * 4, [0.0, 0.0, 0.0, bad], 1e-3)
-    with pytest.raises(ConfigError, match="duration_s"):
-        plant.advance_lists([0.0] * 4, [0.0] * 4, -1e-3)
+    # the two inputs are summed together: non-finite sums that cancel still name the first
+    with pytest.raises(ConfigError, match="u_cmd: must be finite"):
+        plant.advance_lists([0.0, math.inf, 0.0, 0.0], [0.0, -math.inf, 0.0, 0.0], 1e-3)
+    for duration_s in (-1e-3, math.nan, math.inf, -math.inf):
+        with pytest.raises(ConfigError, match="duration_s"):
+            plant.advance_lists([0.0] * 4, [0.0] * 4, duration_s)
     np.testing.assert_array_equal(plant.x, before)
     # finite values whose sum overflows are accepted (the sum is only the fast path)
     plant.advance_lists([0.0] * 4, [1e308, 1e308, 0.0, 0.0], 0.0)
