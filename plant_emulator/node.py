@@ -443,18 +443,20 @@ class EmulatorNode:
         The same frames in the same order as `_write` through `_send_plain` (status, ESTOP,
         sensors), without a call per frame: each packed, sent and logged in place. One values
         dict per message kind, every signal overwritten before each pack (`Packer.pack` only
-        reads it during the call; the frames it returns are new). The clipping is
+        reads it during the call; the frames it returns are new); the value-table numbers
+        (``State``, ``FaultCode``, ``Status``) as floats, which the encoder compares and
+        scales faster than ints, to the same raw bits. The clipping is
         ``min(max(x, lo), hi)`` written as comparisons: the same value for ``lo <= hi`` (NaN
         passes through both ways, and a value equal to a bound is kept as it is).
         """
         log = self.rec.frame
         pack, send = self.packer["valves"].pack, self.buses["valves"].send
         to_pct = self._to_pct
-        status: dict[str, float] = {"SpoolActual": 0.0, "State": 0, "FaultCode": 0}
+        status = {"SpoolActual": 0.0, "State": 0.0, "FaultCode": 0.0}
         for name, d, row in zip(self.status_names, self.drivers, rows, strict=True):
             pct = row[4] * to_pct
             status["SpoolActual"] = -100.0 if pct < -100.0 else 100.0 if pct > 100.0 else pct
-            status["State"], status["FaultCode"] = int(d.state), int(d.fault)
+            status["State"], status["FaultCode"] = float(d.state), float(d.fault)
             msg = pack(name, status, t_ns)
             send(msg)
             log("valves", msg, t_ns, True)
@@ -464,8 +466,8 @@ class EmulatorNode:
                 self._send_plain(bus, "ESTOP", stop, t_ns)
         (ylo, vlo, p1lo, p2lo), (yhi, vhi, p1hi, p2hi) = self.meas_bounds
         pack, send = self.packer["sensors"].pack, self.buses["sensors"].send
-        pos_values: dict[str, float] = {"Position": 0.0, "Velocity": 0.0, "Status": 0}
-        pres_values: dict[str, float] = {"P1": 0.0, "P2": 0.0, "Status": 0}
+        pos_values = {"Position": 0.0, "Velocity": 0.0, "Status": 0.0}
+        pres_values = {"P1": 0.0, "P2": 0.0, "Status": 0.0}
         for (pos, pres), row in zip(self.sensor_names, rows, strict=True):
             y, ydot, p1, p2 = row[0], row[1], row[2], row[3]
             pos_values["Position"] = ylo if y < ylo else yhi if y > yhi else y
