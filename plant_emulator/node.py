@@ -480,7 +480,8 @@ class EmulatorNode:
             msg = pack(pres, pres_values, t_ns)
             send(msg)
             log("sensors", msg, t_ns, True)
-        self.counters.frames_sent += 3 * self.n  # the ESTOP frames counted by _send_plain
+        # counted once a cycle (an EncodeError ends the run anyway); ESTOP by _send_plain
+        self.counters.frames_sent += 3 * self.n
 
     def summary(self) -> dict[str, Any]:
         """Counters and the final state, for the node's summary line."""
