@@ -46,9 +46,13 @@ _ENCODE: Final = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 _UNSEEN: Final[Any] = object()
 _NOT_DECODED: Final = frames.ERROR | frames.REMOTE
 
-_Bus = tuple[str, int, str, FrameDecoder | None, dict[int, bytes]]
-"""Per (bus, channel): record prefix, MCAP channel, bus name, decoder or None, and the
-`hil.logs.frames.frame_template` per ``flags & 127 | len(data) << 7``."""
+_Fast = tuple[int, bytes, int, RecordFn | None]
+"""`Sink.handle_many`'s cache per (bus, channel, identifier, flags, payload length): MCAP
+channel, `hil.logs.frames.frame_template`, the ``/decoded`` channel (0: none) and the compiled
+record function (None: the cantools path if that channel is not 0)."""
+
+_Bus = tuple[str, int, str, FrameDecoder | None]
+"""Per (bus, channel): record prefix, MCAP channel, bus name, decoder or None."""
 
 
 class Sink:
@@ -83,6 +87,7 @@ class Sink:
         self.buses: dict[tuple[str, str], _Bus] = {}
         self.decoders: dict[str, FrameDecoder] = {}
         self.compiled: dict[tuple[str, int, int], tuple[int, RecordFn | None, Any] | None] = {}
+        self.fast: dict[tuple[str, str, int, int, int], _Fast] = {}  # see `handle_many`
         self.frame_schema = 0
         self.last_t_ns = 0
         self.dropped_reported = 0
@@ -120,6 +125,7 @@ class Sink:
                 self.decoders[item[1]] = item[2]
                 self.buses.clear()  # cached per bus: whether it decodes, and how
                 self.compiled.clear()
+                self.fast.clear()
         except OSError:
             raise
         except Exception as err:  # one bad item must not stop the log
@@ -131,15 +137,15 @@ class Sink:
 
         The same records, in the same order, and the same error handling as `handle` item by
         item (a bad item is counted and reported once per topic, the log goes on). A frame
-        whose bus, payload template and message are known and whose fields have the types
-        the loop queues (int time, identifier, flags and DLC, bytes payload) is written here
-        inline: its record from a `hil.logs.frames.frame_template` (cached per bus, flags
-        and length), its ``/decoded`` record from the compiled function; anything else (the
-        first frame of a bus, a bad item, the cantools path) goes through `handle`, or the
-        decoding tail of `frame`, unchanged.
+        whose fields have the types the loop queues (int time, identifier, flags and DLC,
+        bytes payload) and whose bus and message `frame` has seen is written here inline,
+        from one cache entry per (bus, channel, identifier, flags, length) (`_fast_entry`):
+        its record from a `hil.logs.frames.frame_template`, its ``/decoded`` record from the
+        compiled function, both in one `ChunkedWriter.add_pair`; anything else (the first
+        frame of a bus or message, a bad item) goes through `handle`, the cantools path
+        through the decoding tail of `frame`, unchanged.
         """
-        buses = self.buses
-        compiled_get = self.compiled.get
+        fast_get = self.fast.get
         add = self.mcap.add_message
         pair = self.mcap.add_pair
         handle = self.handle
@@ -155,7 +161,7 @@ class Sink:
                 handle(item)
                 continue
             _tag, bus, channel, t_ns, ident, data, flags, dlc = item
-            cached = None
+            entry = None
             if (
                 type(t_ns) is int
                 and 0 <= t_ns < _T_END
@@ -164,44 +170,62 @@ class Sink:
                 and type(dlc) is int
                 and type(data) is bytes
             ):
-                try:  # noqa: SIM105 - a try costs nothing here, contextlib.suppress a call
-                    cached = buses.get((bus, channel))
+                key = (bus, channel, ident, flags, len(data))
+                try:
+                    entry = fast_get(key)
+                    if entry is None:
+                        entry = self._fast_entry(key)
                 except TypeError:  # unhashable: `handle` reports it as before
-                    pass
-            if cached is None:
+                    entry = None
+            if entry is None:
                 handle(item)
                 continue
-            prefix, cid, safe, decoder, templates = cached
-            shape = flags & 127 | len(data) << 7
-            template = templates.get(shape)
-            if template is None:
-                template = templates[shape] = frames.frame_template(prefix, flags, len(data))
+            cid, template, decoded, record_fn = entry
             try:
                 text = template % (t_ns, ident, dlc, *data)
-                if decoder is not None and not flags & _NOT_DECODED:
-                    compiled = compiled_get((safe, ident, flags & frames.EXTENDED))
-                    if compiled is not None and compiled[1] is not None:
-                        try:  # both records in one call, the frame's first if this fails
-                            record = compiled[1](t_ns, data)
-                        except Exception:
-                            add(cid, t_ns, text)
-                            self.last_t_ns = t_ns
-                            raise
-                        if record is not None:
-                            pair(t_ns, cid, text, compiled[0], record)
-                            self.last_t_ns = t_ns
-                            continue
-                    add(cid, t_ns, text)
-                    self.last_t_ns = t_ns
+                if record_fn is not None:
+                    try:  # both records in one call, the frame's first if this fails
+                        record = record_fn(t_ns, data)
+                    except Exception:
+                        add(cid, t_ns, text)
+                        self.last_t_ns = t_ns
+                        raise
+                    if record is not None:
+                        pair(t_ns, cid, text, decoded, record)
+                        self.last_t_ns = t_ns
+                        continue
+                add(cid, t_ns, text)
+                self.last_t_ns = t_ns
+                if decoded:  # the cantools path
+                    safe, decoder = self.buses[(bus, channel)][2:4]
+                    assert decoder is not None
                     self._decode(safe, t_ns, ident, data, flags, decoder)
-                else:
-                    add(cid, t_ns, text)
-                    self.last_t_ns = t_ns
             except OSError:
                 raise
             except Exception as err:  # as in `handle`
                 self.failed(item, f"{type(err).__name__}: {err}")
         return len(items)
+
+    def _fast_entry(self, key: tuple[str, str, int, int, int]) -> _Fast | None:
+        """`handle_many`'s entry for frames of one (bus, channel, identifier, flags, length),
+        or None while `frame` has not seen its bus or message yet (that frame takes `handle`).
+        """
+        bus, channel, ident, flags, length = key
+        cached = self.buses.get((bus, channel))
+        if cached is None:
+            return None
+        prefix, cid, safe, decoder = cached
+        template = frames.frame_template(prefix, flags, length)
+        entry: _Fast = (cid, template, 0, None)  # no decoder, or a frame it does not decode
+        if decoder is not None and not flags & _NOT_DECODED:
+            compiled = self.compiled.get((safe, ident, flags & frames.EXTENDED), _UNSEEN)
+            if compiled is _UNSEEN:
+                return None
+            if compiled is not None:
+                decoded_cid, record_fn, _msg = compiled
+                entry = (cid, template, decoded_cid, record_fn)
+        self.fast[key] = entry
+        return entry
 
     def failed(self, item: tuple[Any, ...], why: str) -> None:
         """Count an item that cannot be written; the first of its topic gets a ``fault``."""
@@ -232,7 +256,7 @@ class Sink:
         cached = self.buses.get((bus, channel))
         if cached is None:
             cached = self._new_bus(bus, channel)
-        prefix, cid, safe, decoder, _templates = cached
+        prefix, cid, safe, decoder = cached
         self.mcap.add_message(cid, t_ns, frames.frame_json(prefix, t_ns, ident, data, flags, dlc))
         self.last_t_ns = t_ns
         if decoder is None or flags & _NOT_DECODED:
@@ -283,8 +307,7 @@ class Sink:
             cid = self.mcap.register_channel(topic, MESSAGE_ENCODING, self.frame_schema)
             self.frame_channels[safe] = cid
             self.topics[cid] = topic
-        prefix = frames.record_prefix(safe, channel)
-        cached: _Bus = (prefix, cid, safe, self.decoders.get(safe), {})
+        cached: _Bus = (frames.record_prefix(safe, channel), cid, safe, self.decoders.get(safe))
         self.buses[(bus, channel)] = cached
         return cached
 

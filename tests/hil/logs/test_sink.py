@@ -12,11 +12,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hil.logs.chunks import ChunkedWriter
-from hil.logs.dbcs import FrameDecoder, load_dbc
+from hil.logs.dbcs import FrameDecoder, load_dbc, load_dbc_text
 from hil.logs.schemas import LOG_SCHEMA, decoded_topic
 from hil.logs.sink import DECODER, EVENT, FRAME, JSON, REGISTER, Sink, check_time, finite
 
 from .conftest import VALVES_DBC
+from .test_fastdecode import UNSUPPORTED_DBC
 
 
 def test_check_time() -> None:
@@ -36,12 +37,14 @@ def test_finite() -> None:
 
 
 _DB = load_dbc(VALVES_DBC)
-_DECODED_IDS = {msg.name: 10 + k for k, msg in enumerate(_DB.messages)}
+_ODD = load_dbc_text("odd", UNSUPPORTED_DBC)  # a float signal, a multiplexed message: cantools
+_DECODED_IDS = {msg.name: 10 + k for k, msg in enumerate([*_DB.messages, *_ODD.messages])}
 _SETUP: list[tuple[Any, ...]] = [
     (REGISTER, 1, "/events", LOG_SCHEMA),
     (REGISTER, 2, "/x", {"title": "x", "type": "object"}),
     *((REGISTER, i, decoded_topic(name), {"title": name}) for name, i in _DECODED_IDS.items()),
     (DECODER, "valves", FrameDecoder([("valves", _DB)])),
+    (DECODER, "sensors", FrameDecoder([("sensors", _ODD)])),
 ]
 
 _frames = st.tuples(
@@ -49,7 +52,7 @@ _frames = st.tuples(
     st.sampled_from(["valves", "valves", "sensors", 'a"b%c']),
     st.sampled_from(["", "vcan0"]),
     st.integers(0, 2**64 - 1) | st.sampled_from([-1, 2**64, 1.5, True]),
-    st.sampled_from([256, 384, 257, 0x1FFFFFFF]) | st.sampled_from([256.0, True, [256]]),
+    st.sampled_from([256, 384, 32, 33, 257, 0x1FFFFFFF]) | st.sampled_from([256.0, True, [256]]),
     st.sampled_from([4, 2]).flatmap(lambda n: st.binary(min_size=n, max_size=n))
     | st.binary(max_size=8)
     | st.binary(max_size=4).map(bytearray),
@@ -121,9 +124,33 @@ def test_handle_many_stops_at_other_tags() -> None:
 def test_handle_many_on_every_flag_and_message() -> None:
     """Each flag word on each message of the DBC, twice (the cached template the second time)."""
     items: list[tuple[Any, ...]] = []
-    for t_ns, (ident, data) in enumerate([(256, b"\x01\x00\xe8\x03"), (384, b"\x02\x00")] * 2):
+    frames = [
+        ("valves", 256, b"\x01\x00\xe8\x03"),
+        ("valves", 384, b"\x02\x00"),
+        ("valves", 256, b"\x01\x00"),  # another length: the compiled function declines
+        ("sensors", 32, b"\x00\x00\x80\x3f"),  # float signal: cantools
+        ("sensors", 33, b"\x01\x07"),  # multiplexed: cantools
+        ("sensors", 33, b"\x01"),  # too short for cantools: an error, once per topic
+    ]
+    for t_ns, (bus, ident, data) in enumerate(frames * 2):
         for flags in (0, 1, 16, 32, 64, 65, 127):
-            items.append((FRAME, "valves", "vcan0", 10 * t_ns + flags, ident, data, flags, 8))
+            items.append((FRAME, bus, "vcan0", 10 * t_ns + flags, ident, data, flags, 8))
     items.append((JSON, 99, 1000, {}))  # unknown topic: its fault event takes the last time
     stream = _SETUP + items
     assert _write(stream, many=True) == _write(stream, many=False)
+
+
+def test_handle_many_decodes_once_the_decoder_arrives() -> None:
+    frame = (FRAME, "valves", "", 5, 256, b"\x01\x00\xe8\x03", 0, 4)
+    stream = [*_SETUP[:-2], frame, frame, _SETUP[-2], frame, frame]  # DBC after two frames
+    assert _write(stream, many=True) == _write(stream, many=False)
+    mcap = ChunkedWriter(io.BytesIO(), chunk_size=1 << 20)
+    mcap.start("p", "l")
+    sink = Sink(mcap, 1, _DECODED_IDS)
+    i = 0
+    while i < len(stream):
+        i = sink.handle_many(stream, i)
+        if i < len(stream):
+            sink.handle(stream[i])
+            i += 1
+    assert sink.written["/decoded/VALVE_CMD"] == 2
