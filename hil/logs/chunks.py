@@ -232,7 +232,7 @@ class ChunkedWriter:
     def _finish_chunk(self) -> None:
         if not self._index:
             return  # no message yet: schemas/channels stay in the open chunk
-        data = bytes(self._chunk)
+        data = self._chunk  # (a new one is opened below: no copy)
         compressed = self._zstd.compress(data)
         start, end = self._chunk_start, self._chunk_end
         chunk_offset = self._pos
