@@ -126,6 +126,8 @@ def main() -> None:
         f"{'on' if args.log else 'off'}, gc "
         f"{'frozen' if args.freeze_gc else 'on'}; final state {ctl.mode.name}; {machine()}"
     )
+    if ctl.fault_detail:
+        print(f"  fault: {ctl.fault.name} ({ctl.fault_detail})")
     _report("controller", rk)
     if "emu" in res:
         _report("emulator", res["emu"])
