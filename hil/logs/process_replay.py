@@ -133,10 +133,16 @@ def _inputs(log: LogFile) -> Iterator[tuple[str, can.Message | int, int]]:
     for topic, t_ns, record in log.messages(
         [*topics, CONTROLLER_LOOP_TOPIC] if has_loop else topics, log_time_order=False
     ):
-        if topic == CONTROLLER_LOOP_TOPIC:
-            yield topic, int(record["overruns"]), t_ns
-        else:
-            yield frame_topic_bus(topic) or "", frame_from_record(record), t_ns
+        try:
+            if topic == CONTROLLER_LOOP_TOPIC:
+                item: can.Message | int = int(record["overruns"])
+            else:
+                item = frame_from_record(record)
+        except (KeyError, TypeError, ValueError) as err:
+            raise LogFileError(
+                f"{log.path}: bad record on {topic} at t_ns={t_ns}: {type(err).__name__}: {err}"
+            ) from err
+        yield (topic if isinstance(item, int) else frame_topic_bus(topic) or ""), item, t_ns
 
 
 def _decode(db: Any, msg: can.Message) -> dict[str, float]:

@@ -13,9 +13,11 @@ from controller.node import ControllerNode
 from hil.can.membus import MemoryNetwork
 from hil.cli.main import main
 from hil.config import RigParams, load_rig
+from hil.errors import LogFileError
 from hil.logs.process_replay import check_controller
 from hil.logs.reader import open_log
 from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
+from hil.logs.writer import LogWriter
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all, wait_for
 from hil.scenario import load_scenario
@@ -112,3 +114,30 @@ def test_missed_deadlines_replay_exactly(tmp_path: Path, window_s: float, fault:
     assert any("CYCLE_OVERRUN" in e for e in events) is fault
     assert report.ok, report.mismatches[:3]
     assert report.identical == report.frames
+
+
+@pytest.mark.parametrize(
+    ("topic", "record", "why"),
+    [
+        (CONTROLLER_LOOP_TOPIC, {"counted": 1}, "KeyError: 'overruns'"),
+        (CONTROLLER_LOOP_TOPIC, {"overruns": "many", "counted": 1}, "ValueError"),
+        ("/can/valves/frames", {"t_ns": 0, "id": 256}, "KeyError: 'dlc'"),
+    ],
+)
+def test_a_bad_record_is_a_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], topic: str, record: dict, why: str
+) -> None:
+    """A log whose loop or frame record lacks a field: `LogFileError` naming it, no traceback."""
+    _log_with_overruns(tmp_path, [1, 2], 0.02)
+    bad = tmp_path / "bad.mcap"
+    with open_log(tmp_path / "controller.mcap") as log, LogWriter(bad) as w:
+        for name, meta in log.metadata().items():
+            w.add_metadata(name, meta)
+        for name, media, blob in log.attachments():
+            w.add_attachment(name, blob, media)
+        w.record(topic, 10_000_000, record)  # read first (file order), fails the replay
+    with open_log(bad) as log, pytest.raises(LogFileError, match=f"bad record on {topic}"):
+        check_controller(log)
+    assert main(["log", "check-controller", str(bad)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and why in err and "\n" not in err
