@@ -237,6 +237,8 @@ class ControllerNode:
         self._overrun_window = OverrunWindow(round(cfg.limits.overrun_window * 1e9))
         #: Missed deadlines the safety supervisor counts (within ``limits.overrun_window``).
         self.overruns_counted = 0
+        #: The most `overruns_counted` has been (what came closest to the budget).
+        self.overruns_counted_max = 0
         self._overruns_logged = 0
 
     # -- the cycle's numbers as arrays (copies), for tests and tools ------------------------
@@ -331,6 +333,8 @@ class ControllerNode:
         self.overruns_counted = self._overrun_window.update(self.overruns, t_ns)
         if self.overruns != self._overruns_logged:  # only when deadlines were missed
             self._overruns_logged = self.overruns
+            if self.overruns_counted > self.overruns_counted_max:
+                self.overruns_counted_max = self.overruns_counted
             self.rec.record(
                 CONTROLLER_LOOP_TOPIC,
                 t_ns,
@@ -584,6 +588,12 @@ class ControllerNode:
             "frames_rejected": sum(self.rejected.values()),
             "rejected_by_reason": self.rejected,
             "transitions": self.transitions,
+            "overruns": {
+                "missed": self.overruns,
+                "max_in_window": self.overruns_counted_max,
+                "window_s": self.cfg.limits.overrun_window,
+                "budget": self.cfg.limits.overrun_budget,
+            },
             "last_sensor_frame_t_s": {
                 n: (None if (t := self.parser["sensors"].state(n).last_t_ns) is None else t / 1e9)
                 for n in (*self.pos, *self.pres)

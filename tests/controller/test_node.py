@@ -166,6 +166,12 @@ def test_spread_out_overruns_stay_within_a_windowed_budget() -> None:
     assert ctl.mode is Mode.RUNNING
     assert ctl.overruns == 25
     assert ctl.overruns_counted == 2  # at the last cycle (99): the misses of cycles 92, 96
+    assert ctl.summary()["overruns"] == {
+        "missed": 25,
+        "max_in_window": 3,
+        "window_s": 0.02,
+        "budget": 3,
+    }
 
 
 def test_the_same_overruns_exceed_the_budget_counted_since_start() -> None:
@@ -180,4 +186,5 @@ def test_a_burst_exceeds_the_windowed_budget() -> None:
     ctl = _run_with_overruns({"overrun_budget": 3, "overrun_window": 0.02}, burst)
     assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.CYCLE_OVERRUN)
     assert ctl.overruns == 5 and ctl.overruns_counted == 4
+    assert ctl.summary()["overruns"]["max_in_window"] == 4
     assert "4 missed deadlines within 0.02 s, budget 3" in ctl.fault_detail

@@ -86,3 +86,22 @@ def test_run_in_real_time_applies_the_realtime_section(
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["realtime"][0]["applied"] is False
     assert summary["controller"]["loop"]["mode"] == "realtime"
+
+
+def test_real_time_summary_says_how_close_the_overruns_came_to_the_budget(
+    tmp_path: Path,
+) -> None:
+    from hil.cli.run_cmd import render
+
+    argv = ["run", "--mode", "realtime", "--bus", "virtual", "--duration", "0.1", "--no-log"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    ov = summary["controller"]["overruns"]
+    assert ov["window_s"] == 10.0 and ov["budget"] == 50
+    assert ov["missed"] == summary["controller"]["loop"]["overruns"]
+    summary["controller"]["loop"]["overruns"] = 7
+    summary["controller"]["overruns"] = {**ov, "missed": 7, "max_in_window": 5}
+    text = render(summary, tmp_path)
+    assert "overruns 7 (at most 5 within 10 s, budget 50);" in text
+    summary["controller"]["loop"]["overruns"] = 0
+    assert "overruns 0;" in render(summary, tmp_path)
