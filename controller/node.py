@@ -37,7 +37,7 @@ from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
 from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
-from hil.nodeconfig import NodeConfig
+from hil.nodeconfig import NodeConfig, check_overrun_limits
 from hil.runtime.overruns import OverrunWindow
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.scenario import STARTUP_ALLOWANCE_S, Scenario
@@ -234,6 +234,7 @@ class ControllerNode:
         self.law_calls = 0
         self.transitions: list[tuple[float, str, str]] = []
         self.overruns = 0  # the loop's total, on the heartbeat
+        check_overrun_limits(cfg.limits, cfg.loop.rate)  # also for configs built in code
         self._overrun_window = OverrunWindow(round(cfg.limits.overrun_window * 1e9))
         #: Missed deadlines the safety supervisor counts (within ``limits.overrun_window``).
         self.overruns_counted = 0
@@ -590,7 +591,7 @@ class ControllerNode:
             "transitions": self.transitions,
             "overruns": {
                 "missed": self.overruns,
-                "max_in_window": self.overruns_counted_max,
+                "max_counted": self.overruns_counted_max,
                 "window_s": self.cfg.limits.overrun_window,
                 "budget": self.cfg.limits.overrun_budget,
             },

@@ -22,6 +22,8 @@ from hil.units import NONNEGATIVE, Check, load_dataclass, quantity
 TimingMode = Literal["realtime", "lockstep"]
 ROLES: tuple[str, ...] = ("valves", "sensors")
 _ANY: Check = lambda x: True  # noqa: E731  (signed quantities)
+MAX_OVERRUN_WINDOW_S = 1e6
+"""Longest ``limits.overrun_window`` (s, about 11.6 days); 0 counts since the start."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -158,6 +160,11 @@ class Limits:
             raise ConfigError(f"spool_max: must be <= 100 %, got {self.spool_max:g} %")
         if self.overrun_budget < 0:
             raise ConfigError(f"overrun_budget: must be >= 0, got {self.overrun_budget}")
+        if self.overrun_window > MAX_OVERRUN_WINDOW_S or 0 < self.overrun_window < 1e-6:
+            raise ConfigError(
+                f"overrun_window: must be 0 (since start) or 1 us .. {MAX_OVERRUN_WINDOW_S:g} s, "
+                f"got {self.overrun_window:g} s"
+            )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -178,6 +185,30 @@ class NodeConfig:
     """``"legs"``: independent legs with the scenario's loads; ``"coupled"``: the platform
     driven by the four legs (`plant_emulator.platform`), loads from its dynamics (a task-space
     scenario always runs coupled)."""
+
+    def validate(self) -> None:
+        """Checks across sections: `check_overrun_limits`."""
+        check_overrun_limits(self.limits, self.loop.rate)
+
+
+def check_overrun_limits(limits: Limits, rate_hz: float) -> None:
+    """The ``CYCLE_OVERRUN`` budget must be reachable within its window.
+
+    The loop counts at most one overrun per cycle (a stall counts once), so a window of
+    ``overrun_window * rate <= overrun_budget`` cycles could never exceed the budget.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``limits.overrun_window``.
+    """
+    window = limits.overrun_window
+    if window and window * rate_hz <= limits.overrun_budget:
+        raise ConfigError(
+            f"limits.overrun_window: {window:g} s holds {window * rate_hz:g} cycles at "
+            f"{rate_hz:g} Hz, not more than overrun_budget ({limits.overrun_budget}): "
+            "CYCLE_OVERRUN could never fire"
+        )
 
 
 def load_node_config(path: str | Path) -> NodeConfig:
@@ -212,6 +243,7 @@ __all__ = [
     "Limits",
     "LoopSection",
     "NodeConfig",
+    "check_overrun_limits",
     "load_node_config",
     "with_changes",
 ]

@@ -206,12 +206,10 @@ def render(s: dict[str, Any], out: Path) -> str:
         cyc, late = loop.get("cycle_us", {}), loop.get("lateness_us", {})
         ov = ctl.get("overruns", {})
         window = ov.get("window_s", 0.0)
-        most = (
-            f" (at most {ov.get('max_in_window', 0)} within {window:g} s, budget "
-            f"{ov.get('budget', 0)})"
-            if window and loop.get("overruns", 0)
-            else ""
+        within = (
+            f"at most {ov.get('max_counted', 0)} within {window:g} s" if window else "since start"
         )
+        most = f" ({within}, budget {ov.get('budget', 0)})" if loop.get("overruns", 0) else ""
         lines.append(
             f"controller loop: {loop.get('steps', 0)} cycles, overruns "
             f"{loop.get('overruns', 0)}{most}; cycle p50/p99/max {cyc.get('p50_us', 0):.0f}/"

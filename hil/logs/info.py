@@ -25,6 +25,7 @@ from hil.logs.schemas import (
     EventKind,
     LogLevel,
     frame_topic_bus,
+    loop_counts,
 )
 
 #: A measured period within this fraction of the DBC period counts as on time.
@@ -121,9 +122,9 @@ class _Accumulator:
             self.controller(t_ns, rec)
         elif topic == CONTROLLER_LOOP_TOPIC:
             seen = self.overruns
-            counted = int(rec["counted"])
+            missed, counted = loop_counts(rec)
             self.overruns = {
-                "missed": int(rec["overruns"]),
+                "missed": missed,
                 "max_counted": counted if seen is None else max(seen["max_counted"], counted),
                 "last_t_s": (t_ns - self.start_ns) / 1e9,
             }
@@ -361,7 +362,7 @@ def format_summary(s: dict[str, Any]) -> str:
         ov = s["overruns"]
         lines.append(
             f"missed deadlines: {ov['missed']} (last at {ov['last_t_s']:.3f} s; at most "
-            f"{ov['max_counted']} within one limits.overrun_window)"
+            f"{ov['max_counted']} counted at once against limits.overrun_budget)"
         )
     if s["tracking"]:
         lines.append(f"tracking error (t >= {s['tracking_after_s']:g} s):")

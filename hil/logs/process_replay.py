@@ -30,7 +30,7 @@ from hil.config import DEFAULT_RIG, RigParams
 from hil.errors import LogFileError
 from hil.logs.frames import frame_from_record
 from hil.logs.reader import LogFile
-from hil.logs.schemas import CONTROLLER_LOOP_TOPIC, frame_topic_bus
+from hil.logs.schemas import CONTROLLER_LOOP_TOPIC, frame_topic_bus, loop_counts
 from hil.nodeconfig import NodeConfig
 from hil.units import load_dataclass, merge
 
@@ -93,16 +93,23 @@ def _strip_none(d: Any) -> Any:
 
 #: Keys of older logs' node configurations that no longer exist (none changed the run).
 _RETIRED_KEYS: tuple[tuple[str, str], ...] = (("loop", "overrun_budget"),)  # never read
+#: Keys newer than some logs, with the value that gives what those logs ran under (a log
+#: without ``limits.overrun_window`` counted its missed deadlines since the start).
+_BEFORE_KEYS: tuple[tuple[str, str, Any], ...] = (("limits", "overrun_window", 0.0),)
 
 
 def _retired(cfg_data: Any) -> Any:
-    """``cfg_data`` without `_RETIRED_KEYS`, so a log made before their removal replays."""
+    """``cfg_data`` without `_RETIRED_KEYS` and with `_BEFORE_KEYS` where missing, so a log
+    made before those changes replays as it ran."""
     if not isinstance(cfg_data, dict):
         return cfg_data
     out = dict(cfg_data)
     for section, key in _RETIRED_KEYS:
         if isinstance(out.get(section), dict) and key in out[section]:
             out[section] = {k: v for k, v in out[section].items() if k != key}
+    for section, key, value in _BEFORE_KEYS:
+        if isinstance(out.get(section), dict) and key not in out[section]:
+            out[section] = {**out[section], key: value}
     return out
 
 
@@ -135,7 +142,7 @@ def _inputs(log: LogFile) -> Iterator[tuple[str, can.Message | int, int]]:
     ):
         try:
             if topic == CONTROLLER_LOOP_TOPIC:
-                item: can.Message | int = int(record["overruns"])
+                item: can.Message | int = loop_counts(record)[0]
             else:
                 item = frame_from_record(record)
         except (KeyError, TypeError, ValueError) as err:
@@ -182,47 +189,49 @@ def check_controller(
     period = cfg.loop.period_ns
     cycled_t: int | None = None
     produced: list[can.Message] = []
-    for n, (bus, msg, t_ns) in enumerate(_inputs(log)):
-        if progress is not None and n % 10_000 == 0:
-            progress(n)
-        if isinstance(msg, int):  # the loop's missed deadlines, noted before the cycle
-            node.note_overruns(msg)
-            continue
-        if msg.is_rx:
-            node.on_frame(bus, msg, t_ns)
-            continue
-        if t_ns != cycled_t:
-            buses["valves"].sent.clear()
-            node.cycle(round(t_ns / period), t_ns)
-            produced = list(buses["valves"].sent)
-            cycled_t = t_ns
-            report.cycles += 1
-        report.frames += 1
-        mine = next((m for m in produced if m.arbitration_id == msg.arbitration_id), None)
-        name = names.get(msg.arbitration_id, f"0x{msg.arbitration_id:X}")
-        if mine is not None:
-            produced.remove(mine)
-        if mine is not None and bytes(mine.data) == bytes(msg.data):
-            report.identical += 1
-            continue
-        if mine is not None and name.startswith("VALVE_CMD"):
-            a = _decode(db, msg)
-            b = _decode(db, mine)
-            same_rest = all(a[k] == b[k] for k in a if k not in ("SpoolSetpoint", "CRC"))
-            diff = abs(a["SpoolSetpoint"] - b["SpoolSetpoint"])
-            report.max_spool_diff_pct = max(report.max_spool_diff_pct, diff)
-            if same_rest and diff <= tolerance_pct:
+    try:
+        for n, (bus, msg, t_ns) in enumerate(_inputs(log)):
+            if progress is not None and n % 10_000 == 0:
+                progress(n)
+            if isinstance(msg, int):  # the loop's missed deadlines, noted before the cycle
+                node.note_overruns(msg)
                 continue
-        report.mismatches.append(
-            Mismatch(
-                t_s=t_ns / 1e9,
-                message=name,
-                recorded=bytes(msg.data).hex(),
-                replayed="(not sent)" if mine is None else bytes(mine.data).hex(),
+            if msg.is_rx:
+                node.on_frame(bus, msg, t_ns)
+                continue
+            if t_ns != cycled_t:
+                buses["valves"].sent.clear()
+                node.cycle(round(t_ns / period), t_ns)
+                produced = list(buses["valves"].sent)
+                cycled_t = t_ns
+                report.cycles += 1
+            report.frames += 1
+            mine = next((m for m in produced if m.arbitration_id == msg.arbitration_id), None)
+            name = names.get(msg.arbitration_id, f"0x{msg.arbitration_id:X}")
+            if mine is not None:
+                produced.remove(mine)
+            if mine is not None and bytes(mine.data) == bytes(msg.data):
+                report.identical += 1
+                continue
+            if mine is not None and name.startswith("VALVE_CMD"):
+                a = _decode(db, msg)
+                b = _decode(db, mine)
+                same_rest = all(a[k] == b[k] for k in a if k not in ("SpoolSetpoint", "CRC"))
+                diff = abs(a["SpoolSetpoint"] - b["SpoolSetpoint"])
+                report.max_spool_diff_pct = max(report.max_spool_diff_pct, diff)
+                if same_rest and diff <= tolerance_pct:
+                    continue
+            report.mismatches.append(
+                Mismatch(
+                    t_s=t_ns / 1e9,
+                    message=name,
+                    recorded=bytes(msg.data).hex(),
+                    replayed="(not sent)" if mine is None else bytes(mine.data).hex(),
+                )
             )
-        )
-    for sink in buses.values():
-        sink.shutdown()
+    finally:  # also when a bad record ends the replay
+        for sink in buses.values():
+            sink.shutdown()
     if report.frames == 0:
         raise LogFileError(f"{log.path}: no frames sent by a controller in this log")
     return report

@@ -19,6 +19,7 @@ All times are integer nanoseconds; the MCAP ``log_time`` of every message equals
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from enum import IntEnum
 from typing import Any, Final
 
@@ -204,12 +205,13 @@ CONTROLLER_STATE_SCHEMA: Final[dict[str, Any]] = {
 }
 
 #: The controller loop's missed deadlines (``/controller/loop``): one message per cycle in
-#: which the loop's total grew (none in lockstep, none while real time keeps its period).
+#: which the loop's total changed (none in lockstep, none while real time keeps its period).
+#: A stall counts once, however many deadlines it skips.
 #: Process replay (`hil.logs.process_replay`) feeds ``overruns`` back to the node, so that the
 #: ``CYCLE_OVERRUN`` budget and the heartbeat's ``CycleOverruns`` replay exactly.
 CONTROLLER_LOOP_SCHEMA: Final[dict[str, Any]] = {
     "title": "hil.ControllerLoop",
-    "description": "missed loop deadlines, one sample per cycle in which their total grew",
+    "description": "missed loop deadlines, one sample per cycle in which their total changed",
     "type": "object",
     "properties": {
         "t_ns": _T_NS,
@@ -224,6 +226,26 @@ CONTROLLER_LOOP_SCHEMA: Final[dict[str, Any]] = {
     },
     "required": ["t_ns", "overruns", "counted"],
 }
+
+
+def loop_counts(record: Mapping[str, Any]) -> tuple[int, int]:
+    """``(overruns, counted)`` of a ``/controller/loop`` record.
+
+    Raises
+    ------
+    KeyError
+        A field is missing.
+    ValueError
+        A field is not a non-negative integer (callers turn both into `LogFileError`).
+    """
+    out = []
+    for key in ("overruns", "counted"):
+        v = record[key]
+        if type(v) is not int or v < 0:
+            raise ValueError(f"{key} must be a non-negative integer, got {v!r}")
+        out.append(v)
+    return out[0], out[1]
+
 
 #: Plant-emulator true state (``/emulator/truth``); arrays indexed by leg, state of eq. (7).
 EMULATOR_TRUTH_SCHEMA: Final[dict[str, Any]] = {

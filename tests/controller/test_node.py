@@ -16,6 +16,7 @@ from controller.node import ControllerNode, TrackingStats
 from controller.states import Fault, Mode
 from hil.can.membus import MemoryNetwork
 from hil.config import load_rig
+from hil.errors import ConfigError
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all, wait_for
 from hil.runtime.recorder import MemoryRecorder
@@ -168,7 +169,7 @@ def test_spread_out_overruns_stay_within_a_windowed_budget() -> None:
     assert ctl.overruns_counted == 2  # at the last cycle (99): the misses of cycles 92, 96
     assert ctl.summary()["overruns"] == {
         "missed": 25,
-        "max_in_window": 3,
+        "max_counted": 3,
         "window_s": 0.02,
         "budget": 3,
     }
@@ -186,5 +187,19 @@ def test_a_burst_exceeds_the_windowed_budget() -> None:
     ctl = _run_with_overruns({"overrun_budget": 3, "overrun_window": 0.02}, burst)
     assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.CYCLE_OVERRUN)
     assert ctl.overruns == 5 and ctl.overruns_counted == 4
-    assert ctl.summary()["overruns"]["max_in_window"] == 4
+    assert ctl.summary()["overruns"]["max_counted"] == 4
     assert "4 missed deadlines within 0.02 s, budget 3" in ctl.fault_detail
+
+
+def test_a_window_the_budget_can_never_exceed_is_refused() -> None:
+    """At most one overrun per cycle: 20 cycles cannot hold more than a budget of 20."""
+    cfg = with_changes(CFG, limits={"overrun_budget": 20, "overrun_window": 0.04})
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    buses = memory_buses(net, "controller")
+    try:
+        with pytest.raises(ConfigError, match="CYCLE_OVERRUN could never fire") as err:
+            ControllerNode(RIG, cfg, scenario, buses, design(cfg, RIG))
+    finally:
+        close_all(buses.values())
+    assert "\n" not in str(err.value)

@@ -172,6 +172,9 @@ def test_limits_section_reads_units(tmp_path: Path) -> None:
         ("overrun_budget = -1", "limits.overrun_budget: must be >= 0"),
         ('overrun_window = "-1 s"', "limits.overrun_window"),
         ('overrun_window = "3 m"', "limits.overrun_window: expected a value in s"),
+        ('overrun_window = "2e6 s"', "limits.overrun_window: must be 0 .since start. or 1 us"),
+        ('overrun_window = "1e-300 s"', "limits.overrun_window: must be 0 .since start. or 1 us"),
+        ('overrun_window = "100 ms"', "limits.overrun_window: 0.1 s holds 50 cycles at 500 Hz"),
     ],
 )
 def test_bad_limits_are_one_line_errors(tmp_path: Path, body: str, message: str) -> None:

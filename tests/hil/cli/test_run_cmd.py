@@ -100,8 +100,10 @@ def test_real_time_summary_says_how_close_the_overruns_came_to_the_budget(
     assert ov["window_s"] == 10.0 and ov["budget"] == 50
     assert ov["missed"] == summary["controller"]["loop"]["overruns"]
     summary["controller"]["loop"]["overruns"] = 7
-    summary["controller"]["overruns"] = {**ov, "missed": 7, "max_in_window": 5}
+    summary["controller"]["overruns"] = {**ov, "missed": 7, "max_counted": 5}
     text = render(summary, tmp_path)
     assert "overruns 7 (at most 5 within 10 s, budget 50);" in text
+    summary["controller"]["overruns"]["window_s"] = 0.0
+    assert "overruns 7 (since start, budget 50);" in render(summary, tmp_path)
     summary["controller"]["loop"]["overruns"] = 0
     assert "overruns 0;" in render(summary, tmp_path)

@@ -83,7 +83,7 @@ def test_missed_deadlines_from_the_loop_topic(tmp_path: Path) -> None:
     with open_log(path) as log:
         s = summarize(log)
     assert s["overruns"] == {"missed": 4, "max_counted": 3, "last_t_s": pytest.approx(4.9)}
-    assert "missed deadlines: 4 (last at 4.900 s; at most 3 within one" in format_summary(s)
+    assert "missed deadlines: 4 (last at 4.900 s; at most 3 counted at once" in format_summary(s)
 
 
 def test_no_loop_topic_no_missed_deadlines(figures: dict) -> None:

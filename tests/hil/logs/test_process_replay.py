@@ -14,7 +14,8 @@ from hil.can.membus import MemoryNetwork
 from hil.cli.main import main
 from hil.config import RigParams, load_rig
 from hil.errors import LogFileError
-from hil.logs.process_replay import check_controller
+from hil.logs import process_replay
+from hil.logs.process_replay import check_controller, recorded_config
 from hil.logs.reader import open_log
 from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
 from hil.logs.writer import LogWriter
@@ -31,6 +32,9 @@ REFERENCE = Path(__file__).parents[2] / "files" / "logs" / "reference_controller
 def test_reference_log_replays_identically() -> None:
     with open_log(REFERENCE) as log:
         report = check_controller(log)
+        cfg, _rig = recorded_config(log)
+    # made before limits.overrun_window: it replays with the count since the start it ran with
+    assert cfg.limits.overrun_window == 0.0
     assert report.ok, report.mismatches[:3]
     assert report.cycles > 500
     assert report.identical == report.frames
@@ -121,13 +125,30 @@ def test_missed_deadlines_replay_exactly(tmp_path: Path, window_s: float, fault:
     [
         (CONTROLLER_LOOP_TOPIC, {"counted": 1}, "KeyError: 'overruns'"),
         (CONTROLLER_LOOP_TOPIC, {"overruns": "many", "counted": 1}, "ValueError"),
+        (CONTROLLER_LOOP_TOPIC, {"overruns": 2.5, "counted": 1}, "non-negative integer, got 2.5"),
+        (CONTROLLER_LOOP_TOPIC, {"overruns": float("inf"), "counted": 1}, "got None"),
+        (CONTROLLER_LOOP_TOPIC, {"overruns": 3, "counted": True}, "counted must be"),
         ("/can/valves/frames", {"t_ns": 0, "id": 256}, "KeyError: 'dlc'"),
     ],
 )
 def test_a_bad_record_is_a_one_line_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], topic: str, record: dict, why: str
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    topic: str,
+    record: dict,
+    why: str,
 ) -> None:
-    """A log whose loop or frame record lacks a field: `LogFileError` naming it, no traceback."""
+    """A log whose loop or frame record is bad: `LogFileError` naming it, no traceback, and
+    the replay's buses shut down all the same."""
+    opened: list[process_replay.SinkBus] = []
+
+    class Tracked(process_replay.SinkBus):
+        def __init__(self, channel: str) -> None:
+            super().__init__(channel)
+            opened.append(self)
+
+    monkeypatch.setattr(process_replay, "SinkBus", Tracked)
     _log_with_overruns(tmp_path, [1, 2], 0.02)
     bad = tmp_path / "bad.mcap"
     with open_log(tmp_path / "controller.mcap") as log, LogWriter(bad) as w:
@@ -138,6 +159,7 @@ def test_a_bad_record_is_a_one_line_error(
         w.record(topic, 10_000_000, record)  # read first (file order), fails the replay
     with open_log(bad) as log, pytest.raises(LogFileError, match=f"bad record on {topic}"):
         check_controller(log)
+    assert len(opened) == 2 and all(b._is_shutdown for b in opened)
     assert main(["log", "check-controller", str(bad)]) == 1
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and why in err and "\n" not in err
