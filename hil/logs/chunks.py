@@ -159,36 +159,9 @@ class ChunkedWriter:
         self, t_ns: int, channel_id: int, data: bytes, channel_id2: int, data2: bytes
     ) -> None:
         """`add_message` of ``data`` then of ``data2``, both at ``t_ns`` [ns] (a frame and its
-        decoded record): the same bytes in one call."""
-        chunk = self._chunk
-        index = self._index.get(channel_id)
-        if index is None:
-            index = self._index[channel_id] = array("Q")
-        index.append(t_ns)
-        index.append(len(chunk))
-        chunk += _PACK_MESSAGE_HEAD(
-            _MESSAGE_OPCODE, _MESSAGE_FIXED + len(data), channel_id, 0, t_ns, t_ns
-        )
-        chunk += data
-        if t_ns < self._chunk_start:
-            self._chunk_start = t_ns
-        if t_ns > self._chunk_end:
-            self._chunk_end = t_ns
-        if len(chunk) > self._chunk_size:
-            self._finish_chunk()
-            self.add_message(channel_id2, t_ns, data2)
-            return
-        index = self._index.get(channel_id2)
-        if index is None:
-            index = self._index[channel_id2] = array("Q")
-        index.append(t_ns)
-        index.append(len(chunk))
-        chunk += _PACK_MESSAGE_HEAD(
-            _MESSAGE_OPCODE, _MESSAGE_FIXED + len(data2), channel_id2, 0, t_ns, t_ns
-        )
-        chunk += data2
-        if len(chunk) > self._chunk_size:
-            self._finish_chunk()
+        decoded record)."""
+        self.add_message(channel_id, t_ns, data)
+        self.add_message(channel_id2, t_ns, data2)
 
     def message_count(self, channel_id: int) -> int:
         """Messages written on a channel so far (finished chunks and the open one)."""
