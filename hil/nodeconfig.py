@@ -160,11 +160,6 @@ class Limits:
             raise ConfigError(f"spool_max: must be <= 100 %, got {self.spool_max:g} %")
         if self.overrun_budget < 0:
             raise ConfigError(f"overrun_budget: must be >= 0, got {self.overrun_budget}")
-        if self.overrun_window > MAX_OVERRUN_WINDOW_S or 0 < self.overrun_window < 1e-6:
-            raise ConfigError(
-                f"overrun_window: must be 0 (since start) or 1 us .. {MAX_OVERRUN_WINDOW_S:g} s, "
-                f"got {self.overrun_window:g} s"
-            )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -192,7 +187,8 @@ class NodeConfig:
 
 
 def check_overrun_limits(limits: Limits, rate_hz: float) -> None:
-    """The ``CYCLE_OVERRUN`` budget must be reachable within its window.
+    """``limits.overrun_window`` must be 0 or 1 us .. `MAX_OVERRUN_WINDOW_S`, and the
+    ``CYCLE_OVERRUN`` budget reachable within it.
 
     The loop counts at most one overrun per cycle (a stall counts once), so a window of
     ``overrun_window * rate <= overrun_budget`` cycles could never exceed the budget.
@@ -203,6 +199,11 @@ def check_overrun_limits(limits: Limits, rate_hz: float) -> None:
         Naming ``limits.overrun_window``.
     """
     window = limits.overrun_window
+    if not (window == 0 or 1e-6 <= window <= MAX_OVERRUN_WINDOW_S):
+        raise ConfigError(
+            f"limits.overrun_window: must be 0 (since start) or 1 us .. "
+            f"{MAX_OVERRUN_WINDOW_S:g} s, got {window:g} s"
+        )
     if window and window * rate_hz <= limits.overrun_budget:
         raise ConfigError(
             f"limits.overrun_window: {window:g} s holds {window * rate_hz:g} cycles at "

@@ -191,14 +191,23 @@ def test_a_burst_exceeds_the_windowed_budget() -> None:
     assert "4 missed deadlines within 0.02 s, budget 3" in ctl.fault_detail
 
 
-def test_a_window_the_budget_can_never_exceed_is_refused() -> None:
-    """At most one overrun per cycle: 20 cycles cannot hold more than a budget of 20."""
-    cfg = with_changes(CFG, limits={"overrun_budget": 20, "overrun_window": 0.04})
+@pytest.mark.parametrize(
+    ("window_s", "message"),
+    [
+        (0.04, "0.04 s holds 20 cycles at 500 Hz, .* CYCLE_OVERRUN could never fire"),
+        (1e300, "must be 0 .since start. or 1 us"),
+        (float("nan"), "must be 0 .since start. or 1 us"),
+    ],
+)
+def test_a_window_the_budget_can_never_exceed_is_refused(window_s: float, message: str) -> None:
+    """Configs built in code are checked by the node: 20 cycles (at most one overrun each)
+    cannot hold more than a budget of 20; a window out of range would not even round."""
+    cfg = with_changes(CFG, limits={"overrun_budget": 20, "overrun_window": window_s})
     net = MemoryNetwork()
     scenario = load_scenario("paper", RIG.n_legs, 1.0)
     buses = memory_buses(net, "controller")
     try:
-        with pytest.raises(ConfigError, match="CYCLE_OVERRUN could never fire") as err:
+        with pytest.raises(ConfigError, match=message) as err:
             ControllerNode(RIG, cfg, scenario, buses, design(cfg, RIG))
     finally:
         close_all(buses.values())
