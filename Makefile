@@ -8,7 +8,7 @@ OUT    ?= out/demo
 .PHONY: demo test lint typecheck unit vcan bench clean
 
 # The kernels that setup.py compiles (hil/native.py): an edit rebuilds them.
-NATIVE := controller/law_kernel.py plant_emulator/rk4_kernel.py
+NATIVE := controller/law_kernel.py plant_emulator/rk4_kernel.py hil/can/codec_kernel.py
 
 $(VENV)/.installed: pyproject.toml setup.py $(NATIVE)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)

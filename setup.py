@@ -21,7 +21,11 @@ from setuptools.command.build_ext import build_ext
 
 HERE = Path(__file__).resolve().parent
 # the same list as hil.native.NATIVE_MODULES (tests/hil/test_native.py checks they agree)
-NATIVE_SOURCES = ("controller/law_kernel.py", "plant_emulator/rk4_kernel.py")
+NATIVE_SOURCES = (
+    "controller/law_kernel.py",
+    "plant_emulator/rk4_kernel.py",
+    "hil/can/codec_kernel.py",
+)
 DIGEST_SUFFIX = ".native-sha256"
 
 

@@ -472,12 +472,18 @@ def check_realtime(cfg: NodeConfig) -> list[CheckResult]:
 
 
 def check_kernels() -> CheckResult:
-    """The compiled control-law kernel runs (`hil.native`): a warning if it is pure Python.
+    """The compiled kernels of the controller's cycle run (`hil.native`): the control law's
+    and the codec's. A warning if either is pure Python.
 
-    Pure Python computes the same commands bit for bit, with less of the cycle's margin.
+    Pure Python computes the same commands and frames bit for bit, with less of the cycle's
+    margin.
     """
-    law = next(s for s in native.status() if s.module == "controller.law_kernel")
-    return CheckResult("kernels", "pass" if law.compiled else "warn", f"{law.module}: {law.reason}")
+    wanted = ("controller.law_kernel", "hil.can.codec_kernel")
+    rows = [s for s in native.status() if s.module in wanted]
+    pure = [s for s in rows if not s.compiled]
+    shown = pure or rows
+    detail = "; ".join(f"{s.module}: {s.reason}" for s in shown)
+    return CheckResult("kernels", "warn" if pure else "pass", detail)
 
 
 # -- all together ----------------------------------------------------------------------------

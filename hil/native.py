@@ -23,9 +23,14 @@ import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Final
 
-NATIVE_MODULES: Final = ("controller.law_kernel", "plant_emulator.rk4_kernel")
+NATIVE_MODULES: Final = (
+    "controller.law_kernel",
+    "plant_emulator.rk4_kernel",
+    "hil.can.codec_kernel",
+)
 """The modules `setup.py` compiles (stdlib imports only: mypyc type-checks what they import)."""
 PURE_ENV: Final = "HIL_PURE_PYTHON"
 """``HIL_PURE_PYTHON=1`` runs the ``.py`` of every kernel even where a compiled one exists."""
@@ -138,6 +143,11 @@ def status() -> list[KernelStatus]:
             reason = choose(_found(name), os.environ.get(PURE_ENV, "") == "1").reason
         out.append(KernelStatus(name, compiled, reason))
     return out
+
+
+def is_compiled(module: ModuleType) -> bool:
+    """True when ``module`` (an imported kernel) is the compiled extension, not its ``.py``."""
+    return not str(getattr(module, "__file__", "") or "").endswith(".py")
 
 
 def describe() -> str:

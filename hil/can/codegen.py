@@ -29,6 +29,7 @@ import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from hil.can import codec_kernel
 from hil.can.e2e import Profile2Crc
 from hil.can.layout import MessageLayout, SignalLayout
 from hil.errors import DbcError
@@ -192,6 +193,49 @@ def compile_decoder(layout: MessageLayout) -> DecodeFn:
     return fn
 
 
+# ------------------------------------------------------ the table-driven kernel (mypyc)
+def kernel_fields(layout: MessageLayout) -> list[codec_kernel.Field]:
+    """The `hil.can.codec_kernel.Field` of each application signal of ``layout``."""
+    out = []
+    for s in layout.signals:
+        factor, divide = scaling(s.scale)
+        out.append(
+            codec_kernel.Field(
+                s.name,
+                s.shift,
+                s.length,
+                s.big_endian,
+                layout.spec.length,
+                s.signed,
+                s.scale,
+                s.offset,
+                factor,
+                divide,
+                s.minimum,
+                s.maximum,
+                s.raw_min,
+                s.raw_max,
+            )
+        )
+    return out
+
+
+def kernel_crc(crc: Profile2Crc) -> codec_kernel.Crc:
+    """`Profile2Crc` as a `hil.can.codec_kernel.Crc` (the same tables, as bytes)."""
+    return codec_kernel.Crc(crc.constant, b"".join(bytes(t) for t in crc.tables), crc.length)
+
+
+def kernel_encoder(layout: MessageLayout) -> codec_kernel.Encoder:
+    """The kernel's encoder of ``layout`` (a fast path: see `hil.can.codec_kernel`)."""
+    crc = None if layout.crc is None else kernel_crc(layout.crc)
+    return codec_kernel.Encoder(kernel_fields(layout), layout.spec.length, crc)
+
+
+def kernel_decoder(layout: MessageLayout) -> codec_kernel.Decoder:
+    """The kernel's decoder of ``layout`` (`decode_values`, table-driven)."""
+    return codec_kernel.Decoder(kernel_fields(layout))
+
+
 __all__ = [
     "CrcFn",
     "DecodeFn",
@@ -201,5 +245,9 @@ __all__ = [
     "compile_encoder",
     "decode_values",
     "encode_values",
+    "kernel_crc",
+    "kernel_decoder",
+    "kernel_encoder",
+    "kernel_fields",
     "scaling",
 ]

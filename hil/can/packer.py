@@ -14,21 +14,33 @@ from collections.abc import Callable, Mapping
 import can
 from cantools.database.can import Database
 
-from hil.can.codegen import compile_encoder
+from hil.can import codec_kernel
+from hil.can.codegen import compile_encoder, kernel_encoder
 from hil.can.database import E2E_SIGNALS
 from hil.can.e2e import COUNTER_MODULO
 from hil.can.layout import MessageLayout, message_layout
 from hil.errors import EncodeError
+from hil.native import is_compiled
+
+#: The kernel's encoders run where they are compiled; interpreted they are slower than the
+#: straight-line Python of `hil.can.codegen`, which is then the only encoder.
+_FAST = is_compiled(codec_kernel)
 
 
 class _Tx:
-    """Per-message encode state: the layout, its compiled encoder and the alive counter."""
+    """Per-message encode state: the layout, its encoders and the alive counter.
+
+    ``encode`` (`hil.can.codegen.compile_encoder`) is the authority: it returns or raises what
+    the readable form does. ``fast`` (`hil.can.codec_kernel.Encoder`, where compiled) gives
+    the same payloads for plain in-range values and None for everything else.
+    """
 
     __slots__ = (
         "counter",
         "crc",
         "encode",
         "extended",
+        "fast",
         "frame_id",
         "layout",
         "n_signals",
@@ -42,6 +54,7 @@ class _Tx:
         self.extended = layout.spec.is_extended
         self.counter = 0
         self.encode = compile_encoder(layout)
+        self.fast = kernel_encoder(layout) if _FAST else None
 
 
 class Packer:
@@ -87,14 +100,21 @@ class Packer:
         tx = self._tx.get(name)
         if tx is None:
             raise EncodeError(f"unknown message {name!r}")
-        try:
-            data = tx.encode(values, tx.counter)
-        except KeyError as err:
-            raise EncodeError(f"message {name}: missing value for signal {err.args[0]}") from err
-        except TypeError as err:
-            raise EncodeError(f"message {name}: non-numeric value ({err})") from err
+        fast = tx.fast
+        data = None
+        if fast is not None and type(values) is dict:  # plain dicts (the nodes'), else slow
+            data = fast.encode(values, tx.counter)
         if data is None:
-            self._out_of_range(name, tx.layout, values)
+            try:
+                data = tx.encode(values, tx.counter)
+            except KeyError as err:
+                raise EncodeError(
+                    f"message {name}: missing value for signal {err.args[0]}"
+                ) from err
+            except TypeError as err:
+                raise EncodeError(f"message {name}: non-numeric value ({err})") from err
+            if data is None:
+                self._out_of_range(name, tx.layout, values)
         if len(values) != tx.n_signals:
             self._reject_extra(name, tx.layout, values)
         if tx.crc is not None:

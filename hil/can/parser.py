@@ -27,10 +27,23 @@ from dataclasses import dataclass, field
 import can
 from cantools.database.can import Database
 
-from hil.can.codegen import CrcFn, DecodeFn, compile_crc, compile_decoder
+from hil.can import codec_kernel
+from hil.can.codegen import (
+    CrcFn,
+    DecodeFn,
+    compile_crc,
+    compile_decoder,
+    kernel_crc,
+    kernel_decoder,
+)
 from hil.can.e2e import COUNTER_MODULO
 from hil.can.layout import MessageLayout, message_layout
 from hil.errors import DbcError
+from hil.native import is_compiled
+
+#: The kernel's decoders and CRCs where they are compiled (the same results); interpreted
+#: they are slower than the straight-line Python of `hil.can.codegen`, used then.
+_FAST = is_compiled(codec_kernel)
 
 
 class FrameResult(enum.Enum):
@@ -90,9 +103,9 @@ class MessageState:
 class _Rx:
     state: MessageState
     layout: MessageLayout
-    crc: CrcFn | None  # compiled (`hil.can.codegen.compile_crc`)
+    crc: CrcFn | None  # `hil.can.codec_kernel.Crc.crc` or `hil.can.codegen.compile_crc`
     length: int
-    decode: DecodeFn  # compiled (`hil.can.codegen.compile_decoder`)
+    decode: DecodeFn  # `hil.can.codec_kernel.Decoder.decode` or `codegen.compile_decoder`
 
 
 class Parser:
@@ -158,8 +171,11 @@ class Parser:
             state = MessageState(name=name, timeout_ns=round(timeout_s * 1e9))
             self._states[name] = state
             key = self._key(message.frame_id, message.is_extended_frame)
-            crc = None if layout.crc is None else compile_crc(layout.crc)
-            self._by_id[key] = _Rx(state, layout, crc, message.length, compile_decoder(layout))
+            crc: CrcFn | None = None
+            if layout.crc is not None:
+                crc = kernel_crc(layout.crc).crc if _FAST else compile_crc(layout.crc)
+            decode = kernel_decoder(layout).decode if _FAST else compile_decoder(layout)
+            self._by_id[key] = _Rx(state, layout, crc, message.length, decode)
         if timeouts_s:
             raise DbcError(f"timeouts_s names untracked message {sorted(timeouts_s)[0]!r}")
         #: Frames whose ID is not tracked (also remote and error frames).

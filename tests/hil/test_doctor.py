@@ -272,15 +272,20 @@ def test_device_names_come_from_the_dbc_comments() -> None:
     assert device_name(valves, "ESTOP") == "ESTOP (emergency-stop panel)"
 
 
-@pytest.mark.parametrize("compiled", [True, False])
-def test_kernels_check_warns_when_the_law_runs_pure(
-    monkeypatch: pytest.MonkeyPatch, compiled: bool
+@pytest.mark.parametrize(("law_compiled", "codec_compiled"), [(1, 1), (0, 1), (1, 0), (0, 0)])
+def test_kernels_check_warns_when_a_cycle_kernel_runs_pure(
+    monkeypatch: pytest.MonkeyPatch, law_compiled: int, codec_compiled: int
 ) -> None:
     from hil import native
 
-    law = native.KernelStatus("controller.law_kernel", compiled, "why")
-    rk4 = native.KernelStatus("plant_emulator.rk4_kernel", True, "compiled (mypyc)")
-    monkeypatch.setattr(native, "status", lambda: [law, rk4])
+    law = native.KernelStatus("controller.law_kernel", bool(law_compiled), "why law")
+    rk4 = native.KernelStatus("plant_emulator.rk4_kernel", False, "not the controller's")
+    codec = native.KernelStatus("hil.can.codec_kernel", bool(codec_compiled), "why codec")
+    monkeypatch.setattr(native, "status", lambda: [law, rk4, codec])
     row = check_kernels()
-    assert row.name == "kernels" and row.status == ("pass" if compiled else "warn")
-    assert row.detail == "controller.law_kernel: why"
+    assert row.name == "kernels"
+    assert row.status == ("pass" if law_compiled and codec_compiled else "warn")
+    pure = [f"{k.module}: {k.reason}" for k in (law, codec) if not k.compiled]
+    assert row.detail == "; ".join(
+        pure or ["controller.law_kernel: why law", "hil.can.codec_kernel: why codec"]
+    )

@@ -30,6 +30,9 @@ KERNEL_TESTS = (
     "tests/plant_emulator/test_rk4_kernel.py",
     "tests/plant_emulator/test_integrator.py",
     "tests/plant_emulator/test_platform.py",
+    "tests/hil/can/test_codec_kernel.py",
+    "tests/hil/can/test_packer.py",
+    "tests/hil/can/test_parser.py",
     "tests/hil/logs/test_process_replay.py",
 )
 

@@ -1,0 +1,160 @@
+"""The codec kernel is bit for bit the readable codec (hil.can.codegen), and only a fast path.
+
+tests/hil/test_native.py runs this file again with the other form of the kernel (compiled
+or pure), so both are checked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import random
+
+import numpy as np
+import pytest
+from cantools.database.can import Database
+
+from hil.can import codec_kernel
+from hil.can.codegen import (
+    decode_values,
+    encode_values,
+    kernel_crc,
+    kernel_decoder,
+    kernel_encoder,
+)
+from hil.can.e2e import reference_crc
+from hil.can.layout import MessageLayout, message_layout
+
+
+def _layouts(*dbs: Database) -> list[MessageLayout]:
+    return [message_layout(db, m) for db in dbs for m in db.messages]
+
+
+def _plain_values(rng: random.Random, lay: MessageLayout) -> dict[str, object]:
+    """Floats and ints, in range, at the limits, just outside, or not finite."""
+    out: dict[str, object] = {}
+    for s in lay.signals:
+        pick = rng.random()
+        v: object
+        if pick < 0.1:
+            v = s.minimum
+        elif pick < 0.2:
+            v = s.maximum
+        elif pick < 0.25:
+            v = rng.choice([math.nan, math.inf, -math.inf, s.maximum + s.scale, -0.0])
+        elif pick < 0.3:
+            v = rng.randint(math.ceil(s.minimum), math.floor(s.maximum))  # an int value
+        elif pick < 0.32:
+            v = rng.choice([True, False])
+        else:
+            v = rng.uniform(s.minimum, s.maximum)
+        out[s.name] = v
+    return out
+
+
+def _same(a: object, b: object) -> bool:
+    """Equal, and floats bit for bit (also the sign of zero)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, float) or isinstance(b, float):
+        return type(a) is type(b) and math.copysign(1, a) == math.copysign(1, b) and a == b  # type: ignore[arg-type]
+    return a == b
+
+
+@pytest.fixture
+def layouts(valves_db: Database, sensors_db: Database, minimal_db: Database) -> list[MessageLayout]:
+    """Every message of every DBC, and each again without E2E protection (no counter, no CRC:
+    every DBC message of the rig is protected)."""
+    out = _layouts(valves_db, sensors_db, minimal_db)
+    assert any(lay.has_big_endian for lay in out)  # the Motorola path is exercised
+    return out + [dataclasses.replace(lay, crc=None) for lay in out if lay.crc is not None]
+
+
+def test_encoder_is_the_readable_form(layouts: list[MessageLayout]) -> None:
+    rng = random.Random(7)
+    n_none = n_payload = 0
+    for lay in layouts:
+        enc = kernel_encoder(lay)
+        for _ in range(400):
+            values = _plain_values(rng, lay)
+            counter = rng.randrange(16)
+            want = encode_values(lay, values, counter)  # type: ignore[arg-type]
+            got = enc.encode(values, counter)
+            assert got == want, (lay.spec.name, values)
+            assert got is None or type(got) is bytearray
+            n_none += got is None
+            n_payload += got is not None
+    assert n_none > 0 and n_payload > 1000  # both outcomes were tried
+
+
+def test_encoder_leaves_everything_else_to_the_slow_path(layouts: list[MessageLayout]) -> None:
+    """Not a plain value: None, never a raise or a payload the readable form would not give."""
+    lay = next(lay for lay in layouts if lay.crc is not None and lay.signals)
+    enc = kernel_encoder(lay)
+    base: dict[str, object] = {s.name: s.minimum for s in lay.signals}
+    assert enc.encode(base, 3) == encode_values(lay, base, 3)  # type: ignore[arg-type]
+    first = lay.signals[0].name
+    odd: list[object] = ["1", None, np.int64(0), 10**400, -(10**30), object(), b"\x00"]
+    for value in odd:
+        assert enc.encode({**base, first: value}, 3) is None, value
+    missing = dict(base)
+    del missing[first]
+    assert enc.encode(missing, 3) is None
+    for counter in (-1, 256, 10**30):
+        assert enc.encode(base, counter) is None
+    # numpy floats are floats: the fast path takes them, with the readable form's result
+    as_np = {s.name: np.float64(s.minimum) for s in lay.signals}
+    assert enc.encode(as_np, 5) == encode_values(lay, as_np, 5)  # type: ignore[arg-type]
+
+
+def test_decoder_is_the_readable_form(layouts: list[MessageLayout]) -> None:
+    rng = random.Random(11)
+    n_none = 0
+    for lay in layouts:
+        dec = kernel_decoder(lay)
+        for _ in range(400):
+            data = bytes(rng.randrange(256) for _ in range(lay.spec.length))
+            want = decode_values(lay, data)
+            got = dec.decode(bytearray(data) if rng.random() < 0.5 else data)
+            assert _same(got, want), (lay.spec.name, data.hex())
+            n_none += got is None
+        # in-range payloads as the packer makes them decode to dicts
+        payload = encode_values(lay, {s.name: s.maximum for s in lay.signals}, 0)
+        assert payload is not None and dec.decode(payload) is not None
+    assert n_none > 0  # out-of-range raw values were tried
+
+
+def test_decoder_needs_the_whole_payload(layouts: list[MessageLayout]) -> None:
+    lay = next(lay for lay in layouts if lay.signals)
+    with pytest.raises(IndexError):
+        kernel_decoder(lay).decode(b"")
+
+
+def test_crc_is_the_table_crc_and_cantools(layouts: list[MessageLayout]) -> None:
+    rng = random.Random(5)
+    n = 0
+    for lay in layouts:
+        if lay.crc is None:
+            continue
+        crc = kernel_crc(lay.crc)
+        for _ in range(100):
+            data = bytes(rng.randrange(256) for _ in range(lay.spec.length))
+            assert crc.crc(bytearray(data)) == lay.crc(data) == reference_crc(data, lay.crc.data_id)
+            n += 1
+    assert n > 0
+
+
+def test_crc_refuses_tables_of_another_length() -> None:
+    with pytest.raises(ValueError, match="CRC tables of 10 bytes for a 3-byte payload"):
+        codec_kernel.Crc(0, bytes(10), 3)
+
+
+def test_round_half_even_is_round() -> None:
+    rng = random.Random(13)
+    xs = [0.5, 1.5, 2.5, -0.5, -1.5, -2.5, 0.49999999999999994, -0.49999999999999994, 0.0, -0.0]
+    xs += [2.0**52 + 1, 2.0**53, -(2.0**60), 1e300, -1e300, 4503599627370495.5]
+    xs += [rng.uniform(-1e6, 1e6) for _ in range(2000)]
+    xs += [rng.randint(-(10**6), 10**6) + 0.5 for _ in range(500)]
+    for x in xs:
+        got = codec_kernel.round_half_even(x)
+        assert got == round(x) and type(got) is int, x
