@@ -1,11 +1,17 @@
-"""The frame codec's fast path: table-driven encode, decode and CRC, compiled with mypyc.
+"""The frame codec and the receive checks, table-driven and compiled with mypyc.
+
+`MessageState` is each received message's state and its checks (`MessageState.update`: DLC,
+CRC, alive counter, raw range, decode, debounce; `MessageState.check`: the timeout), the
+hot path of `hil.can.parser.Parser` (whose docstring states the validity contract). Its
+decoder and CRC are this module's `Decoder` and `Crc`, or, where this module runs
+interpreted, `hil.can.parser`'s wrappers of the straight-line Python of `hil.can.codegen`.
 
 The module imports the standard library only and is written for mypyc (issue #7): native
 classes with typed attributes, payload bytes read and written one by one as small ints (no
 64-bit payload integers, which mypyc handles as boxed objects). `hil.native` compiles it;
-`hil.can.packer` and `hil.can.parser` use it only where it runs compiled
-(`hil.native.is_compiled`) and otherwise the straight-line Python of `hil.can.codegen`, which
-is faster than this module interpreted.
+`hil.can.packer` uses `Encoder` only where it runs compiled (`hil.native.is_compiled`), and
+otherwise the straight-line Python of `hil.can.codegen`, which is faster than this module
+interpreted.
 
 It is a fast path, never an authority: `Encoder.encode` returns None for anything but plain
 in-range float or int values (out of range, NaN, a missing signal, another type, a counter
@@ -25,11 +31,37 @@ order, shifted right by ``shift % 8`` and masked.
 
 from __future__ import annotations
 
+import enum
 from math import floor
 from typing import Final
 
 MAX_EXACT_INT: Final = 1 << 53
 """Ints up to this magnitude convert to float exactly; larger ones take the packer's slow path."""
+COUNTER_MODULO: Final = 16
+"""E2E profile 2's alive counter modulus (`hil.can.e2e.COUNTER_MODULO`)."""
+
+
+class FrameResult(enum.Enum):
+    """Classification of one received frame (TIMEOUT only from `MessageState.check`)."""
+
+    OK = "ok"
+    UNKNOWN_ID = "unknown_id"  # not a tracked message (also remote and error frames)
+    BAD_DLC = "bad_dlc"  # payload length differs from the DBC
+    CRC = "crc"  # E2E CRC mismatch (corrupt, or the payload of another data ID)
+    COUNTER_REPEATED = "counter_repeated"  # same alive counter as the last frame
+    COUNTER_SKIPPED = "counter_skipped"  # counter advanced by more than 1: frames lost
+    OUT_OF_RANGE = "out_of_range"  # a decoded value lies outside the DBC's [min, max]
+    TIMEOUT = "timeout"  # no OK frame within the timeout (counted by check())
+
+
+# module constants: an enum member's attribute lookup costs more
+_OK: Final = FrameResult.OK
+_BAD_DLC: Final = FrameResult.BAD_DLC
+_CRC: Final = FrameResult.CRC
+_REPEATED: Final = FrameResult.COUNTER_REPEATED
+_SKIPPED: Final = FrameResult.COUNTER_SKIPPED
+_OUT_OF_RANGE: Final = FrameResult.OUT_OF_RANGE
+_TIMEOUT: Final = FrameResult.TIMEOUT
 
 
 class Field:
@@ -201,10 +233,13 @@ class Decoder:
 
         The payload's length is the caller's to check (IndexError when short).
         """
-        b = bytes(data)  # mypyc indexes bytes natively, a bytearray not
+        return self.decode_bytes(bytes(data))  # mypyc indexes bytes natively, a bytearray not
+
+    def decode_bytes(self, data: bytes) -> dict[str, float] | None:
+        """`decode` of a ``bytes`` payload."""
         out: dict[str, float] = {}
         for f in self.fields:
-            r = f.raw(b)
+            r = f.raw(data)
             if r & f.sign:
                 r -= f.sign << 1
             if r < f.raw_min or r > f.raw_max:
@@ -258,4 +293,143 @@ class Encoder:
         return bytearray(buf)
 
 
-__all__ = ["MAX_EXACT_INT", "Crc", "Decoder", "Encoder", "Field", "round_half_even"]
+class MessageState:
+    """Receive state of one tracked message, and its checks (read it, do not modify it).
+
+    Parameters
+    ----------
+    name : str
+        Message name.
+    timeout_ns : int
+        Age of the last OK frame at which the message is stale [ns].
+    length : int
+        The DBC's payload length (DLC) in bytes.
+    debounce : int
+        Consecutive OK frames needed to (re)gain validity, >= 1.
+    decoder : Decoder
+        The message's decoder.
+    crc : Crc or None
+        Its E2E CRC (then the alive counter is checked too); None when unprotected.
+
+    Attributes
+    ----------
+    name, timeout_ns
+        As given.
+    valid : bool
+        The message's values may be used.
+    last_failure : FrameResult or None
+        Most recent non-OK classification (TIMEOUT included).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        timeout_ns: int,
+        length: int,
+        debounce: int,
+        decoder: Decoder,
+        crc: Crc | None,
+    ) -> None:
+        self.name = name
+        self.timeout_ns = timeout_ns
+        self.length = length
+        self.debounce = debounce
+        self.decoder = decoder
+        self.crc = crc
+        self.valid = False
+        self.last_failure: FrameResult | None = None
+        self._failures: dict[FrameResult, int] = {r: 0 for r in FrameResult}
+        self._ok = 0  # OK frames, an int of its own: the hot path avoids hashing the enum
+        self._last_ns = 0  # time of the last OK frame (when _ok > 0)
+        self._counter = -1  # the last alive counter; -1: accept any (start, after a timeout)
+        self._fresh = False  # an OK frame since the start or the last timeout
+        self._streak = 0
+        self._values: dict[str, float] | None = None
+
+    @property
+    def last_t_ns(self) -> int | None:
+        """Time of the last OK frame [ns], None before the first."""
+        return self._last_ns if self._ok else None
+
+    @property
+    def counts(self) -> dict[FrameResult, int]:
+        """Frames per `FrameResult` (a new dict; TIMEOUT: times it went stale)."""
+        out = dict(self._failures)
+        out[_OK] = self._ok
+        return out
+
+    def _fail(self, result: FrameResult) -> FrameResult:
+        self._failures[result] += 1
+        self.last_failure = result
+        self.valid = False
+        self._streak = 0
+        return result
+
+    def _time_out(self) -> None:
+        self._failures[_TIMEOUT] += 1
+        self.last_failure = _TIMEOUT
+        self.valid = False
+        self._streak = 0
+        self._counter = -1
+        self._fresh = False
+
+    def update(self, data: bytes | bytearray | None, t_ns: int) -> FrameResult:
+        """Classify one frame's payload received at ``t_ns`` [ns]; decoded values of OK
+        frames only are kept. Never raises on a bad payload."""
+        if self._fresh and t_ns - self._last_ns > self.timeout_ns:
+            self._time_out()
+        if data is None or len(data) != self.length:
+            return self._fail(_BAD_DLC)
+        b = bytes(data)  # mypyc indexes bytes natively, a bytearray not
+        crc = self.crc
+        if crc is not None:
+            if b[0] != crc.crc_of(b):
+                return self._fail(_CRC)
+            counter = b[1] & 0x0F
+            last = self._counter
+            if last >= 0:
+                delta = (counter - last) % COUNTER_MODULO
+                if delta != 1:
+                    self._counter = counter
+                    return self._fail(_REPEATED if delta == 0 else _SKIPPED)
+            self._counter = counter
+        out = self.decoder.decode_bytes(b)
+        if out is None:
+            return self._fail(_OUT_OF_RANGE)
+        self._values = out
+        self._last_ns = t_ns
+        self._fresh = True
+        self._ok += 1
+        self._streak += 1
+        if self._streak >= self.debounce:
+            self.valid = True
+        return _OK
+
+    def check(self, t_ns: int) -> bool:
+        """Mark the message stale if its last OK frame is older than its timeout; `valid`."""
+        if self._fresh and t_ns - self._last_ns > self.timeout_ns:
+            self._time_out()
+        return self.valid
+
+
+def check_all(states: list[MessageState], t_ns: int) -> bool:
+    """`MessageState.check` of every state (all of them, always); True if all are valid."""
+    ok = True
+    for st in states:
+        if not st.check(t_ns):
+            ok = False
+    return ok
+
+
+__all__ = [
+    "COUNTER_MODULO",
+    "MAX_EXACT_INT",
+    "Crc",
+    "Decoder",
+    "Encoder",
+    "Field",
+    "FrameResult",
+    "MessageState",
+    "check_all",
+    "round_half_even",
+]

@@ -20,14 +20,13 @@ Validity contract (the controller relies on it; see docs/can.md):
 
 from __future__ import annotations
 
-import enum
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
 
 import can
 from cantools.database.can import Database
 
 from hil.can import codec_kernel
+from hil.can.codec_kernel import Crc, Decoder, FrameResult, MessageState, check_all
 from hil.can.codegen import (
     CrcFn,
     DecodeFn,
@@ -36,76 +35,35 @@ from hil.can.codegen import (
     kernel_crc,
     kernel_decoder,
 )
-from hil.can.e2e import COUNTER_MODULO
-from hil.can.layout import MessageLayout, message_layout
+from hil.can.layout import message_layout
 from hil.errors import DbcError
 from hil.native import is_compiled
 
-#: The kernel's decoders and CRCs where they are compiled (the same results); interpreted
-#: they are slower than the straight-line Python of `hil.can.codegen`, used then.
+#: Where the kernel runs compiled, `MessageState` uses its `Decoder` and `Crc`; interpreted,
+#: these are slower than the straight-line Python of `hil.can.codegen`, used then instead.
 _FAST = is_compiled(codec_kernel)
 
+if not _FAST:  # an interpreted class cannot subclass a compiled one: defined only when pure
 
-class FrameResult(enum.Enum):
-    """Classification of one received frame (TIMEOUT only from `Parser.check`)."""
+    class _GeneratedDecoder(Decoder):
+        """`hil.can.codegen.compile_decoder`'s function behind the kernel's `Decoder`."""
 
-    OK = "ok"
-    UNKNOWN_ID = "unknown_id"  # not a tracked message (also remote and error frames)
-    BAD_DLC = "bad_dlc"  # payload length differs from the DBC
-    CRC = "crc"  # E2E CRC mismatch (corrupt, or the payload of another data ID)
-    COUNTER_REPEATED = "counter_repeated"  # same alive counter as the last frame
-    COUNTER_SKIPPED = "counter_skipped"  # counter advanced by more than 1: frames lost
-    OUT_OF_RANGE = "out_of_range"  # a decoded value lies outside the DBC's [min, max]
-    TIMEOUT = "timeout"  # no OK frame within the timeout (counted by check())
+        def __init__(self, fn: DecodeFn) -> None:
+            super().__init__([])
+            self._fn = fn
 
+        def decode_bytes(self, data: bytes) -> dict[str, float] | None:
+            return self._fn(data)
 
-@dataclass(slots=True)
-class MessageState:
-    """Receive state of one tracked message (read it, do not modify it).
+    class _GeneratedCrc(Crc):
+        """`hil.can.codegen.compile_crc`'s function behind the kernel's `Crc`."""
 
-    Attributes
-    ----------
-    name : str
-        Message name.
-    timeout_ns : int
-        Age of the last OK frame at which the message is stale [ns].
-    valid : bool
-        The message's values may be used.
-    last_t_ns : int or None
-        Time of the last OK frame [ns].
-    last_failure : FrameResult or None
-        Most recent non-OK classification (TIMEOUT included).
-    counts : dict
-        Frames per `FrameResult` (TIMEOUT: number of times it went stale).
-    """
+        def __init__(self, fn: CrcFn, n_bytes: int) -> None:
+            super().__init__(0, bytes(256 * (n_bytes - 1)), n_bytes)
+            self._fn = fn
 
-    name: str
-    timeout_ns: int
-    valid: bool = False
-    last_t_ns: int | None = None
-    last_failure: FrameResult | None = None
-    _failures: dict[FrameResult, int] = field(default_factory=lambda: dict.fromkeys(FrameResult, 0))
-    _ok: int = 0  # OK frames, an int of its own: the hot path avoids hashing the enum
-    _counter: int | None = None
-    _fresh: bool = False
-    _streak: int = 0
-    _values: dict[str, float] | None = None
-
-    @property
-    def counts(self) -> dict[FrameResult, int]:
-        """Frames per `FrameResult` (a new dict; TIMEOUT: times it went stale)."""
-        out = dict(self._failures)
-        out[FrameResult.OK] = self._ok
-        return out
-
-
-@dataclass(frozen=True, slots=True)
-class _Rx:
-    state: MessageState
-    layout: MessageLayout
-    crc: CrcFn | None  # `hil.can.codec_kernel.Crc.crc` or `hil.can.codegen.compile_crc`
-    length: int
-    decode: DecodeFn  # `hil.can.codec_kernel.Decoder.decode` or `codegen.compile_decoder`
+        def crc_of(self, data: bytes) -> int:
+            return self._fn(data)
 
 
 class Parser:
@@ -148,8 +106,7 @@ class Parser:
             raise DbcError(f"debounce must be >= 1, got {debounce}")
         if not timeout_factor > 0:
             raise DbcError(f"timeout_factor must be > 0, got {timeout_factor}")
-        self._debounce = debounce
-        self._by_id: dict[int, _Rx] = {}
+        self._by_id: dict[int, MessageState] = {}
         self._states: dict[str, MessageState] = {}
         timeouts_s = dict(timeouts_s or {})
         for name in names:
@@ -168,16 +125,22 @@ class Parser:
                 timeout_s = timeout_factor * period_s
             else:
                 raise DbcError(f"message {name}: no GenMsgCycleTime and no explicit timeout")
-            state = MessageState(name=name, timeout_ns=round(timeout_s * 1e9))
+            crc: Crc | None = None
+            if _FAST:
+                decoder = kernel_decoder(layout)
+                crc = None if layout.crc is None else kernel_crc(layout.crc)
+            else:
+                decoder = _GeneratedDecoder(compile_decoder(layout))
+                if layout.crc is not None:
+                    crc = _GeneratedCrc(compile_crc(layout.crc), message.length)
+            state = MessageState(
+                name, round(timeout_s * 1e9), message.length, debounce, decoder, crc
+            )
             self._states[name] = state
-            key = self._key(message.frame_id, message.is_extended_frame)
-            crc: CrcFn | None = None
-            if layout.crc is not None:
-                crc = kernel_crc(layout.crc).crc if _FAST else compile_crc(layout.crc)
-            decode = kernel_decoder(layout).decode if _FAST else compile_decoder(layout)
-            self._by_id[key] = _Rx(state, layout, crc, message.length, decode)
+            self._by_id[self._key(message.frame_id, message.is_extended_frame)] = state
         if timeouts_s:
             raise DbcError(f"timeouts_s names untracked message {sorted(timeouts_s)[0]!r}")
+        self._state_list = list(self._states.values())
         #: Frames whose ID is not tracked (also remote and error frames).
         self.unknown_count = 0
 
@@ -212,66 +175,19 @@ class Parser:
         s = self._states[name]
         return s._values if s.valid else None
 
-    def _fail(self, st: MessageState, result: FrameResult) -> FrameResult:
-        st._failures[result] += 1
-        st.last_failure = result
-        st.valid = False
-        st._streak = 0
-        return result
-
-    def _time_out(self, st: MessageState) -> None:
-        st._failures[FrameResult.TIMEOUT] += 1
-        st.last_failure = FrameResult.TIMEOUT
-        st.valid = False
-        st._streak = 0
-        st._counter = None
-        st._fresh = False
-
     def update(self, msg: can.Message, t_ns: int) -> FrameResult:
         """Classify one received frame at time ``t_ns`` [ns]; never raises on bad frames."""
-        rx = self._by_id.get(
+        st = self._by_id.get(
             msg.arbitration_id | (1 << 31) if msg.is_extended_id else msg.arbitration_id
         )
-        if rx is None or msg.is_error_frame or msg.is_remote_frame:
+        if st is None or msg.is_error_frame or msg.is_remote_frame:
             self.unknown_count += 1
             return FrameResult.UNKNOWN_ID
-        st = rx.state
-        if st._fresh and t_ns - st.last_t_ns > st.timeout_ns:  # type: ignore[operator]
-            self._time_out(st)
-        data = msg.data
-        if data is None or len(data) != rx.length:
-            return self._fail(st, FrameResult.BAD_DLC)
-        counter = None
-        if rx.crc is not None:
-            if data[0] != rx.crc(data):
-                return self._fail(st, FrameResult.CRC)
-            counter = data[1] & 0x0F
-            last = st._counter
-            if last is not None:
-                delta = (counter - last) % COUNTER_MODULO
-                if delta != 1:
-                    st._counter = counter
-                    if delta == 0:
-                        return self._fail(st, FrameResult.COUNTER_REPEATED)
-                    return self._fail(st, FrameResult.COUNTER_SKIPPED)
-            st._counter = counter
-        out = rx.decode(data)
-        if out is None:
-            return self._fail(st, FrameResult.OUT_OF_RANGE)
-        st._values = out
-        st.last_t_ns = t_ns
-        st._fresh = True
-        st._ok += 1
-        st._streak += 1
-        if st._streak >= self._debounce:
-            st.valid = True
-        return FrameResult.OK
+        return st.update(msg.data, t_ns)
 
     def check(self, t_ns: int) -> bool:
         """Mark messages stale whose last OK frame is older than their timeout; `valid`."""
-        ok = True
-        for st in self._states.values():
-            if st._fresh and t_ns - st.last_t_ns > st.timeout_ns:  # type: ignore[operator]
-                self._time_out(st)
-            ok = ok and st.valid
-        return ok
+        return check_all(self._state_list, t_ns)
+
+
+__all__ = ["FrameResult", "MessageState", "Parser"]

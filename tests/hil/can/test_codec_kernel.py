@@ -158,3 +158,11 @@ def test_round_half_even_is_round() -> None:
     for x in xs:
         got = codec_kernel.round_half_even(x)
         assert got == round(x) and type(got) is int, x
+
+
+def test_the_kernel_counts_the_e2e_counter_as_the_packer_does() -> None:
+    from hil.can import e2e, parser
+
+    assert codec_kernel.COUNTER_MODULO == e2e.COUNTER_MODULO
+    assert parser.FrameResult is codec_kernel.FrameResult  # one enum, re-exported
+    assert parser.MessageState is codec_kernel.MessageState
