@@ -147,7 +147,8 @@ def status() -> list[KernelStatus]:
 
 def is_compiled(module: ModuleType) -> bool:
     """True when ``module`` (an imported kernel) is the compiled extension, not its ``.py``."""
-    return not str(getattr(module, "__file__", "") or "").endswith(".py")
+    origin = str(getattr(module, "__file__", "") or "")
+    return any(origin.endswith(s) for s in importlib.machinery.EXTENSION_SUFFIXES)
 
 
 def describe() -> str:

@@ -107,12 +107,16 @@ class Field:
         raw_min: int,
         raw_max: int,
     ) -> None:
+        if length < 1 or shift < 0:
+            raise ValueError(f"signal {name}: {length} bits at bit {shift}")
         if big_endian:
             self.first = n_bytes - 1 - (shift + length - 1) // 8
             self.last = n_bytes - 1 - shift // 8
         else:
             self.first = shift // 8
             self.last = (shift + length - 1) // 8
+        if not 0 <= self.first <= self.last < n_bytes:
+            raise ValueError(f"signal {name}: bits outside the {n_bytes}-byte payload")
         self.name = name
         self.big_endian = big_endian
         self.bit = shift % 8

@@ -199,8 +199,8 @@ def kernel_fields(layout: MessageLayout) -> list[codec_kernel.Field]:
     out = []
     for s in layout.signals:
         factor, divide = scaling(s.scale)
-        out.append(
-            codec_kernel.Field(
+        try:
+            field = codec_kernel.Field(
                 s.name,
                 s.shift,
                 s.length,
@@ -216,7 +216,9 @@ def kernel_fields(layout: MessageLayout) -> list[codec_kernel.Field]:
                 s.raw_min,
                 s.raw_max,
             )
-        )
+        except ValueError as err:
+            raise DbcError(f"message {layout.spec.name}: {err}") from None
+        out.append(field)
     return out
 
 

@@ -67,6 +67,8 @@ def signal_layout(signal: Signal, length: int) -> SignalLayout:
         shift = length * 8 - (msb + signal.length)
     else:
         shift = signal.start
+    if shift < 0 or shift + signal.length > length * 8:
+        raise DbcError(f"signal {signal.name}: its bits lie outside the {length}-byte payload")
     raw_min, raw_max = physical_to_raw_bounds(signal)
     lo = signal.minimum if signal.minimum is not None else raw_min * signal.scale + signal.offset
     hi = signal.maximum if signal.maximum is not None else raw_max * signal.scale + signal.offset

@@ -20,6 +20,7 @@ Validity contract (the controller relies on it; see docs/can.md):
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Iterable, Mapping
 
 import can
@@ -102,8 +103,8 @@ class Parser:
         debounce: int = 3,
         loop_period_s: float | None = None,
     ) -> None:
-        if debounce < 1:
-            raise DbcError(f"debounce must be >= 1, got {debounce}")
+        if type(debounce) is not int or debounce < 1:
+            raise DbcError(f"debounce must be an int >= 1, got {debounce!r}")
         if not timeout_factor > 0:
             raise DbcError(f"timeout_factor must be > 0, got {timeout_factor}")
         self._by_id: dict[int, MessageState] = {}
@@ -176,18 +177,37 @@ class Parser:
         return s._values if s.valid else None
 
     def update(self, msg: can.Message, t_ns: int) -> FrameResult:
-        """Classify one received frame at time ``t_ns`` [ns]; never raises on bad frames."""
+        """Classify one received frame at time ``t_ns`` [ns]; never raises on bad frames.
+
+        ``t_ns`` is an int (or an integer such as ``numpy.int64``; a float raises TypeError,
+        in both forms of the kernel). Payloads other than bytes or bytearray (a memoryview, a
+        list of ints) are read as bytes; one that cannot be is BAD_DLC.
+        """
         st = self._by_id.get(
             msg.arbitration_id | (1 << 31) if msg.is_extended_id else msg.arbitration_id
         )
         if st is None or msg.is_error_frame or msg.is_remote_frame:
             self.unknown_count += 1
             return FrameResult.UNKNOWN_ID
-        return st.update(msg.data, t_ns)
+        data: bytes | bytearray | None = msg.data  # can.Message makes it a bytearray
+        if type(data) is not bytearray and type(data) is not bytes and data is not None:
+            data = _as_bytes(data)  # the compiled kernel checks the type
+        return st.update(data, t_ns if type(t_ns) is int else operator.index(t_ns))
 
     def check(self, t_ns: int) -> bool:
-        """Mark messages stale whose last OK frame is older than their timeout; `valid`."""
-        return check_all(self._state_list, t_ns)
+        """Mark messages stale whose last OK frame is older than their timeout; `valid`.
+
+        Every message is checked, also after an invalid one. ``t_ns`` as for `update`.
+        """
+        return check_all(self._state_list, t_ns if type(t_ns) is int else operator.index(t_ns))
+
+
+def _as_bytes(data: object) -> bytes | None:
+    """A payload of another type as bytes, or None (then BAD_DLC) if it is not one."""
+    try:
+        return bytes(data)  # type: ignore[call-overload]
+    except (TypeError, ValueError):
+        return None
 
 
 __all__ = ["FrameResult", "MessageState", "Parser"]

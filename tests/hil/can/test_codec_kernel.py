@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,8 +23,14 @@ from hil.can.codegen import (
     kernel_decoder,
     kernel_encoder,
 )
+from hil.can.database import load_dbc
 from hil.can.e2e import reference_crc
 from hil.can.layout import MessageLayout, message_layout
+from hil.can.packer import Packer
+from hil.can.parser import Parser
+from hil.native import is_compiled
+
+FILES = Path(__file__).resolve().parents[2] / "files" / "dbc"
 
 
 def _layouts(*dbs: Database) -> list[MessageLayout]:
@@ -43,7 +50,8 @@ def _plain_values(rng: random.Random, lay: MessageLayout) -> dict[str, object]:
         elif pick < 0.25:
             v = rng.choice([math.nan, math.inf, -math.inf, s.maximum + s.scale, -0.0])
         elif pick < 0.3:
-            v = rng.randint(math.ceil(s.minimum), math.floor(s.maximum))  # an int value
+            big = codec_kernel.MAX_EXACT_INT  # larger ints: the packer's slow path (below)
+            v = rng.randint(max(math.ceil(s.minimum), -big), min(math.floor(s.maximum), big))
         elif pick < 0.32:
             v = rng.choice([True, False])
         else:
@@ -64,9 +72,12 @@ def _same(a: object, b: object) -> bool:
 @pytest.fixture
 def layouts(valves_db: Database, sensors_db: Database, minimal_db: Database) -> list[MessageLayout]:
     """Every message of every DBC, and each again without E2E protection (no counter, no CRC:
-    every DBC message of the rig is protected)."""
-    out = _layouts(valves_db, sensors_db, minimal_db)
+    every DBC message of the rig is protected). ``wide.dbc``: what the rig's DBCs do not have
+    (33..64-bit signals of both byte orders, 0-, 1- and 64-byte frames, a negative scale)."""
+    out = _layouts(valves_db, sensors_db, minimal_db, load_dbc(FILES / "wide.dbc"))
     assert any(lay.has_big_endian for lay in out)  # the Motorola path is exercised
+    assert max(s.length for lay in out for s in lay.signals) == 64
+    assert {0, 1, 64} <= {lay.spec.length for lay in out}
     return out + [dataclasses.replace(lay, crc=None) for lay in out if lay.crc is not None]
 
 
@@ -166,3 +177,29 @@ def test_the_kernel_counts_the_e2e_counter_as_the_packer_does() -> None:
     assert codec_kernel.COUNTER_MODULO == e2e.COUNTER_MODULO
     assert parser.FrameResult is codec_kernel.FrameResult  # one enum, re-exported
     assert parser.MessageState is codec_kernel.MessageState
+
+
+def test_a_state_without_a_payload_is_bad_dlc(layouts: list[MessageLayout]) -> None:
+    lay = next(lay for lay in layouts if lay.crc is not None)
+    st = codec_kernel.MessageState("X", 10, lay.spec.length, 1, kernel_decoder(lay), None)
+    assert st.update(None, 0) is codec_kernel.FrameResult.BAD_DLC
+    assert not st.valid and st.last_failure is codec_kernel.FrameResult.BAD_DLC
+    assert st.last_t_ns is None and st.counts[codec_kernel.FrameResult.BAD_DLC] == 1
+
+
+def test_fields_stay_inside_the_payload() -> None:
+    with pytest.raises(ValueError, match="signal A: bits outside the 2-byte payload"):
+        codec_kernel.Field("A", 10, 8, False, 2, False, 1.0, 0.0, 1.0, False, 0.0, 255.0, 0, 255)
+    with pytest.raises(ValueError, match="signal A: 0 bits at bit 0"):
+        codec_kernel.Field("A", 0, 0, False, 2, False, 1.0, 0.0, 1.0, False, 0.0, 0.0, 0, 0)
+
+
+def test_packer_and_parser_use_the_kernel_where_it_is_compiled(valves_db: Database) -> None:
+    """Compiled: the kernel's encoder, decoder and CRC; interpreted: codegen's functions."""
+    compiled = is_compiled(codec_kernel)
+    packer = Packer(valves_db)
+    assert all((tx.fast is not None) == compiled for tx in packer._tx.values())
+    parser = Parser(valves_db, ["VALVE_CMD_1"])
+    st = parser.state("VALVE_CMD_1")
+    assert (type(st.decoder) is codec_kernel.Decoder) == compiled
+    assert (type(st.crc) is codec_kernel.Crc) == compiled

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import can
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -171,6 +172,45 @@ def test_stale_messages_time_out_and_need_debounce_again(sensors_db):
     assert parser.state("POS_1").valid and parser.state("ESTOP").valid
 
 
+def test_check_times_out_every_message_even_after_an_invalid_one(sensors_db):
+    packer, parser = Packer(sensors_db), Parser(sensors_db, ["POS_1", "ESTOP"], debounce=1)
+    parser.update(packer.pack("ESTOP", {"StopRequest": 0}, 0), 0)  # POS_1 (first) never heard
+    assert parser.state("ESTOP").valid
+    assert not parser.check(10**9)
+    st_ = parser.state("ESTOP")
+    assert not st_.valid and st_.counts[FrameResult.TIMEOUT] == 1
+    assert parser.values("ESTOP") is None
+
+
+def test_a_frame_exactly_at_the_timeout_is_still_in_time(sensors_db):
+    packer, parser = Packer(sensors_db), Parser(sensors_db, ["POS_1"], debounce=1)
+    timeout = parser.state("POS_1").timeout_ns
+    feed(parser, packer, "POS_1", POS, 0, 1)
+    assert feed(parser, packer, "POS_1", POS, timeout, 1) == [FrameResult.OK]
+    assert parser.state("POS_1").counts[FrameResult.TIMEOUT] == 0
+    assert feed(parser, packer, "POS_1", POS, 2 * timeout + 1, 1) == [FrameResult.OK]
+    assert parser.state("POS_1").counts[FrameResult.TIMEOUT] == 1
+
+
+def test_payload_types_and_integer_times(sensors_db):
+    """Other payload types are read as bytes (or BAD_DLC); numpy ints are times; floats not."""
+    packer, parser = Packer(sensors_db), Parser(sensors_db, ["POS_1"], debounce=1)
+    for k, wrap in enumerate((bytes, memoryview, list, tuple)):
+        msg = packer.pack("POS_1", POS, 0)
+        msg.data = wrap(msg.data)
+        assert parser.update(msg, np.int64(k * MS)) is FrameResult.OK, wrap  # type: ignore[arg-type]
+    assert parser.check(np.int64(4 * MS))  # type: ignore[arg-type]
+    assert parser.state("POS_1").last_t_ns == 3 * MS
+    for bad in ([1, 2, 300, 4, 5, 6, 7], ["a"] * 7, object()):
+        msg = packer.pack("POS_1", POS, 0)
+        msg.data = bad  # type: ignore[assignment]
+        assert parser.update(msg, 5 * MS) is FrameResult.BAD_DLC
+    with pytest.raises(TypeError):
+        parser.update(packer.pack("POS_1", POS, 0), 6e6)  # type: ignore[arg-type]
+    with pytest.raises(TypeError):
+        parser.check(6e6)  # type: ignore[arg-type]
+
+
 def test_late_frame_counts_as_timeout_even_without_check(sensors_db):
     packer, parser = Packer(sensors_db), Parser(sensors_db, ["POS_1"], debounce=1)
     feed(parser, packer, "POS_1", POS, 0, 1)
@@ -204,8 +244,9 @@ def test_out_of_range_frame_is_rejected(valves_db):
 def test_constructor_rejects_bad_arguments(valves_db):
     with pytest.raises(DbcError, match="unknown message 'POS_1'"):
         Parser(valves_db, ["POS_1"])
-    with pytest.raises(DbcError, match="debounce must be >= 1"):
-        Parser(valves_db, ["ESTOP"], debounce=0)
+    for bad in (0, 2.0, True):
+        with pytest.raises(DbcError, match="debounce must be an int >= 1"):
+            Parser(valves_db, ["ESTOP"], debounce=bad)  # type: ignore[arg-type]
     with pytest.raises(DbcError, match="untracked message 'VALVE_CMD_2'"):
         Parser(valves_db, ["ESTOP"], timeouts_s={"VALVE_CMD_2": 1.0})
 
