@@ -36,7 +36,7 @@ unit: $(VENV)/.installed
 BENCH_JITTER_S ?= 60
 bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_law.py
-	$(PY) benchmarks/bench_codec.py
+	$(PY) benchmarks/bench_codec.py --functions
 	$(PY) benchmarks/bench_cycle.py
 	$(PY) benchmarks/bench_cycle.py --freeze-gc
 	$(PY) benchmarks/bench_jitter.py --duration $(BENCH_JITTER_S) --freeze-gc

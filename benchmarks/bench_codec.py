@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_codec.py [--rounds N] [--repeat R]
+    .venv/bin/python benchmarks/bench_codec.py [--rounds N] [--repeat R] [--functions]
 
 The frames of one 500 Hz cycle (``VALVE_CMD_1..4`` on the valves bus, ``POS_1..4`` and
 ``PRES_1..4`` on the sensors bus) with values that change every round. Ours: ``Packer.pack``
@@ -14,17 +14,27 @@ the ratio is conservative. The benchmark also checks that every payload is bit-i
 cantools' and counts decoded values that differ (ours divides by ``1/scale`` when that is an
 integer, so it may differ from cantools' ``raw * scale`` in the last bit, by design).
 Best of R interleaved runs of N rounds each.
+
+``--functions`` adds, per message, the codec's functions alone (timeit, best of 5): the
+codec kernel's `Encoder.encode`, `Decoder.decode`, `Crc.crc` (`hil.can.codec_kernel`, in
+the form that runs: compiled or pure) against the straight-line functions of
+`hil.can.codegen`, on the same values and payload.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+import timeit
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 from _common import machine
 
+from hil.can import codec_kernel, codegen
 from hil.can.database import load_bus
+from hil.can.layout import message_layout
 from hil.can.packer import Packer
 from hil.can.parser import Parser
 
@@ -45,11 +55,43 @@ def _values(k: int) -> list[tuple[str, str, dict[str, float]]]:
     return out
 
 
+def _per_call_ns(fn: Callable[[], object], n: int = 20_000) -> float:
+    return min(timeit.repeat(fn, number=n, repeat=5)) / n * 1e9
+
+
+def functions(dbs: dict[str, Any]) -> None:
+    """Print the kernel's and codegen's encode, decode and CRC per call, one message each."""
+    form = "compiled" if not codec_kernel.__file__.endswith(".py") else "pure Python"
+    print(f"  codec functions per call (kernel {form} / codegen straight-line Python):")
+    for bus, name in (("valves", "VALVE_CMD_1"), ("sensors", "POS_1"), ("sensors", "PRES_1")):
+        lay = message_layout(dbs[bus], dbs[bus].get_message_by_name(name))
+        values = {s.name: (s.minimum + s.maximum) / 2 for s in lay.signals}
+        k_enc, g_enc = codegen.kernel_encoder(lay), codegen.compile_encoder(lay)
+        data = g_enc(values, 3)
+        k_values: dict[str, object] = dict(values)
+        assert data is not None and k_enc.encode(k_values, 3) == data
+        k_dec, g_dec = codegen.kernel_decoder(lay), codegen.compile_decoder(lay)
+        assert lay.crc is not None
+        k_crc, g_crc = codegen.kernel_crc(lay.crc), codegen.compile_crc(lay.crc)
+        rows = (  # bound now (partial), not looked up when timed
+            ("encode", partial(k_enc.encode, k_values, 3), partial(g_enc, values, 3)),
+            ("decode", partial(k_dec.decode, data), partial(g_dec, data)),
+            ("crc", partial(k_crc.crc, data), partial(g_crc, data)),
+        )
+        cells = [
+            f"{what} {_per_call_ns(a):4.0f} / {_per_call_ns(b):4.0f} ns" for what, a, b in rows
+        ]
+        print(f"    {name:12s} " + ", ".join(cells))
+
+
 def main() -> None:
     """Run both codecs over the same frames and print per-frame times and the ratio."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--rounds", type=int, default=2000, help="cycles of 12 frames per run")
     ap.add_argument("--repeat", type=int, default=5, help="runs per codec (best is shown)")
+    ap.add_argument(
+        "--functions", action="store_true", help="also time the codec's functions alone"
+    )
     args = ap.parse_args()
     dbs = {"valves": load_bus("valves"), "sensors": load_bus("sensors")}
     rounds = [_values(k) for k in range(args.rounds)]
@@ -117,6 +159,8 @@ def main() -> None:
     print(f"  ratio cantools/ours      {us_theirs / us_ours:6.2f}x")
     print(f"  payloads differing from cantools' encode: {mismatched} of {n_frames}")
     print(f"  decoded values differing from cantools' (first 200 rounds): {value_diffs}")
+    if args.functions:
+        functions(dbs)
 
 
 if __name__ == "__main__":
