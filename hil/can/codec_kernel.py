@@ -122,6 +122,9 @@ class Field:
         self.bit = shift % 8
         self.mask = (1 << length) - 1
         self.sign = 1 << (length - 1) if signed else 0
+        # the raw values the bits can hold (the encoder refuses others: they would wrap)
+        self.field_min = -(1 << (length - 1)) if signed else 0
+        self.field_max = (1 << (length - 1)) - 1 if signed else (1 << length) - 1
         self.scale = scale
         self.offset = offset
         self.factor = factor
@@ -287,7 +290,10 @@ class Encoder:
                 return None
             if not f.minimum <= x <= f.maximum:
                 return None
-            f.put(buf, round_half_even((x - f.offset) / f.scale))
+            r = round_half_even((x - f.offset) / f.scale)
+            if r < f.field_min or r > f.field_max:  # would wrap around (a > 50-bit signal)
+                return None
+            f.put(buf, r)
         crc = self.crc
         if crc is not None:
             if not 0 <= counter <= 255:

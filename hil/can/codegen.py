@@ -5,10 +5,12 @@ message's signal table in a loop (tuple unpacking, a branch per byte order, the 
 loop) costs more than the arithmetic itself, so each message is compiled once, in the
 packer's and parser's constructors, into straight-line Python:
 
-- `compile_encoder`: ``f(values, counter) -> bytearray | None``. Per signal a range check
-  and ``(round((v - offset) / scale) & mask) << shift``, then the counter in bits 8-11 and
-  the CRC in byte 0. None when a value is out of range (also NaN): the packer then takes
-  its readable path, which raises the `EncodeError` naming the signal. A missing signal
+- `compile_encoder`: ``f(values, counter) -> bytearray | None``. Per signal a range check,
+  ``r = round((v - offset) / scale)``, a check that ``r`` fits the signal's bits (only a
+  signal wider than ~50 bits can fail it: its float limits round past the field) and
+  ``(r & mask) << shift``, then the counter in bits 8-11 and the CRC in byte 0. None when a
+  value is out of range (also NaN) or does not fit: the packer then takes its readable
+  path, which raises the `EncodeError` naming the signal. A missing signal
   raises KeyError and a non-numeric value TypeError, as in the readable path.
 - `compile_decoder`: ``f(payload) -> dict | None``. Per signal the shift, mask and sign
   extension, the raw range check (None on a raw value outside the DBC's [min, max]) and
@@ -65,7 +67,10 @@ def encode_values(
         v = values[s.name]
         if not s.minimum <= v <= s.maximum:
             return None
-        raw = (round((v - s.offset) / s.scale) & s.mask) << s.shift
+        r = round((v - s.offset) / s.scale)
+        if not s.field_min <= r <= s.field_max:  # would wrap around (a > 50-bit signal)
+            return None
+        raw = (r & s.mask) << s.shift
         if s.big_endian:
             be |= raw
         else:
@@ -142,7 +147,10 @@ def compile_encoder(layout: MessageLayout) -> EncodeFn:
         lines.append(f"    v{i} = values[N{i}]")
         lines.append(f"    if not {_lit(s.minimum)} <= v{i} <= {_lit(s.maximum)}:")
         lines.append("        return None")
-        term = f"((round((v{i} - {_lit(s.offset)}) / {_lit(s.scale)}) & {s.mask}) << {s.shift})"
+        lines.append(f"    r{i} = round((v{i} - {_lit(s.offset)}) / {_lit(s.scale)})")
+        lines.append(f"    if not {s.field_min} <= r{i} <= {s.field_max}:")
+        lines.append("        return None")
+        term = f"((r{i} & {s.mask}) << {s.shift})"
         (be_terms if s.big_endian else le_terms).append(term)
     if layout.crc is not None:
         le_terms.append("(counter << 8)")

@@ -29,7 +29,10 @@ class SignalLayout:
     """Where and how one signal sits in its frame.
 
     ``phys = raw * scale + offset``; ``raw_min``/``raw_max`` are the DBC's physical limits in
-    raw units, ``minimum``/``maximum`` the physical limits in the signal's unit.
+    raw units, ``minimum``/``maximum`` the physical limits in the signal's unit,
+    ``field_min``/``field_max`` the raw values its bits can hold (an encoded raw value outside
+    them would wrap around: the encoders refuse it; only signals wider than ~50 bits, whose
+    float limits round past the field, can get there).
     """
 
     name: str
@@ -45,6 +48,8 @@ class SignalLayout:
     raw_min: int
     raw_max: int
     unit: str
+    field_min: int
+    field_max: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,6 +91,8 @@ def signal_layout(signal: Signal, length: int) -> SignalLayout:
         raw_min=raw_min,
         raw_max=raw_max,
         unit=signal.unit or "",
+        field_min=-(1 << (signal.length - 1)) if signal.is_signed else 0,
+        field_max=(1 << (signal.length - 1)) - 1 if signal.is_signed else (1 << signal.length) - 1,
     )
 
 

@@ -171,14 +171,23 @@ class Packer:
 
     @staticmethod
     def _out_of_range(name: str, layout: MessageLayout, values: Mapping[str, float]) -> None:
-        """Raise the EncodeError of the first signal outside its [minimum, maximum]."""
-        s = next(s for s in layout.signals if not s.minimum <= values[s.name] <= s.maximum)
-        value = values[s.name]
-        unit = f" {s.unit}" if s.unit else ""
-        raise EncodeError(
-            f"message {name}: signal {s.name} = {value!r}{unit} is outside "
-            f"[{s.minimum:g}, {s.maximum:g}]{unit}"
-        )
+        """Raise the EncodeError of the first signal outside its [minimum, maximum], or
+        else of the first whose raw value does not fit its bits."""
+        for s in layout.signals:
+            value = values[s.name]
+            unit = f" {s.unit}" if s.unit else ""
+            if not s.minimum <= value <= s.maximum:
+                raise EncodeError(
+                    f"message {name}: signal {s.name} = {value!r}{unit} is outside "
+                    f"[{s.minimum:g}, {s.maximum:g}]{unit}"
+                )
+            raw = round((value - s.offset) / s.scale)
+            if not s.field_min <= raw <= s.field_max:
+                raise EncodeError(
+                    f"message {name}: signal {s.name} = {value!r}{unit} encodes to raw {raw}, "
+                    f"which its {s.length} bits cannot hold (the DBC's limits exceed the field)"
+                )
+        raise AssertionError("the encoder refused values that are all in range")
 
     @staticmethod
     def _reject_extra(name: str, layout: MessageLayout, values: Mapping[str, float]) -> None:

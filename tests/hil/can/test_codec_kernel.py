@@ -129,8 +129,10 @@ def test_decoder_is_the_readable_form(layouts: list[MessageLayout]) -> None:
             got = dec.decode(bytearray(data) if rng.random() < 0.5 else data)
             assert _same(got, want), (lay.spec.name, data.hex())
             n_none += got is None
-        # in-range payloads as the packer makes them decode to dicts
-        payload = encode_values(lay, {s.name: s.maximum for s in lay.signals}, 0)
+        # in-range payloads as the packer makes them decode to dicts (the middle of each
+        # range: in wide.dbc some limits lie beyond their fields, and do not encode)
+        middle = {s.name: (s.minimum + s.maximum) / 2 for s in lay.signals}
+        payload = encode_values(lay, middle, 0)
         assert payload is not None and dec.decode(payload) is not None
     assert n_none > 0  # out-of-range raw values were tried
 

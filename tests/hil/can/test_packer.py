@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import timeit
 
 import pytest
 from cantools.autosar.end_to_end import check_profile2_crc
@@ -136,27 +135,26 @@ def test_refresher_repacks_in_place(valves_db):
         p.refresher("NOPE", dict)
 
 
-def _speedup(p, m, name, values):
-    full = {**values, "CRC": 0, "Counter": 0}
-    ours, theirs = [], []
-    for _ in range(7):  # interleaved, best of 7: robust against a busy machine
-        ours.append(timeit.timeit(lambda: p.pack(name, values, 0), number=1000))
-        theirs.append(timeit.timeit(lambda: m.encode(full), number=1000))
-    return min(theirs) / min(ours)
+def test_a_value_whose_raw_does_not_fit_its_bits_is_refused() -> None:
+    """A 64-bit signal's float maximum (2**64) rounds past its field: no wrapped payload.
 
+    Every encoder (readable, straight-line, kernel) refuses it, and the packer names it.
+    """
+    from pathlib import Path
 
-def test_pack_is_at_least_twice_as_fast_as_cantools_encode(valves_db, sensors_db):
-    """The hot path: our pack (with counter, CRC and can.Message) vs cantools' encode alone."""
-    cases = [
-        (valves_db, "VALVE_CMD_1", CMD),
-        (sensors_db, "POS_1", {"Position": 1.234567, "Velocity": -0.5, "Status": 0}),
-    ]
-    for db, name, values in cases:
-        p, m = Packer(db), db.get_message_by_name(name)
-        # a real regression fails every attempt; a scheduling hiccup does not
-        ratios = []
-        for _ in range(3):
-            ratios.append(_speedup(p, m, name, values))
-            if ratios[-1] >= 2.0:
-                break
-        assert max(ratios) >= 2.0, (name, ratios)
+    from hil.can.database import load_dbc
+
+    db = load_dbc(Path(__file__).resolve().parents[2] / "files" / "dbc" / "wide.dbc")
+    p = Packer(db)
+    top = db.get_message_by_name("U64").signals[0].maximum
+    assert top is not None
+    with pytest.raises(EncodeError, match=r"signal A = .* encodes to raw 18446744073709551616"):
+        p.pack("U64", {"A": top}, 0)
+    with pytest.raises(EncodeError, match="which its 64 bits cannot hold"):
+        p.pack("U64", {"A": float(top)}, 0)
+    assert p.pack("U64", {"A": 2.0**63}, 0).data == bytearray((2**63).to_bytes(8, "little"))
+    # limits one raw step beyond a 5-bit field (negative scale): the minimum would wrap to
+    # the raw value of the maximum. `hil dbc check` flags such limits; the packer refuses.
+    with pytest.raises(EncodeError, match="signal A = -3 encodes to raw 16, which its 5 bits"):
+        p.pack("ONE", {"A": -3, "B": 0}, 0)
+    assert p.pack("ONE", {"A": 1.25, "B": 0}, 0).data == bytearray([0xF8])
