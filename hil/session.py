@@ -12,7 +12,7 @@ import json
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -163,6 +163,26 @@ def open_log(
     return writer
 
 
+def ready_logs(logs: Iterable[Recorder], timeout_s: float | None = None) -> bool:
+    """Before a real-time loop: wait for each log's writer process (`LogWriter.sync`).
+
+    Their start (a fresh interpreter, imports, the DBC decoders) takes about a second of CPU;
+    beside the loop's first cycles on a 2-core host it made 57-344 missed deadlines in the
+    first seconds of a run (docs/performance.md). A writer not ready within ``timeout_s``
+    (default `hil.logs.writer.SYNC_TIMEOUT_S`) gets a warning event in its log and the run
+    starts anyway. True if all were ready.
+    """
+    ok = True
+    for log in logs:
+        sync = getattr(log, "sync", None)
+        if not callable(sync):
+            continue
+        if not (sync() if timeout_s is None else sync(timeout_s)):
+            ok = False
+            log.event(0, "WARNING", "log", "log writer process not ready: starting anyway")
+    return ok
+
+
 def run_node(
     node: ControllerNode | EmulatorNode,
     cfg: NodeConfig,
@@ -226,6 +246,8 @@ def run_embedded(
     gc.collect()
     gc.freeze()
     pumps = [p for r in recs.values() if callable(p := getattr(r, "pump", None))]
+    if cfg.loop.mode == "realtime":
+        ready_logs(recs.values())
     try:
         if cfg.loop.mode == "lockstep":
             loop = _alternate(emu, ctl, cfg.loop.period_ns, progress, pumps)

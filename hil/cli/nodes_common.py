@@ -14,7 +14,14 @@ from hil.config import RigParams
 from hil.nodeconfig import NodeConfig
 from hil.runtime.loop import close_all
 from hil.runtime.recorder import EventEcho, Recorder
-from hil.session import apply_and_report, open_log, print_ready, print_summary, run_node
+from hil.session import (
+    apply_and_report,
+    open_log,
+    print_ready,
+    print_summary,
+    ready_logs,
+    run_node,
+)
 from plant_emulator.node import EmulatorNode
 
 NodeFactory = Callable[[RigParams, Recorder], ControllerNode | EmulatorNode]
@@ -43,6 +50,8 @@ def serve(
     try:
         node = make(rig, rec)
         rt = apply_and_report(cfg, rec)
+        if cfg.loop.mode == "realtime":
+            ready_logs([log])  # its writer process started: not beside the first cycles
         print_ready(name)
         loop = run_node(node, cfg, stop, [pump] if callable(pump) else [])
         summary: dict[str, Any] = {

@@ -10,7 +10,11 @@ into the file on another core.
 Protocol on the child's stdin: batches ``<u32 little-endian length><pickle of a list of queue
 items>``; besides the `hil.logs.sink` items, ``(DROPS, total, bound)`` asks for a ``drop``
 event, ``(BAD, item, why)`` stands for an item that did not pickle (counted as an error) and
-``(FINISH, stats)`` ends the file (the writer-stats metadata, then the summary).
+``(FINISH, stats)`` ends the file (the writer-stats metadata, then the summary), and
+``(SYNC, token)`` asks the child to say ``{"synced": token}`` on stdout once it has handled
+everything before it (`WriterProcess.wait_synced`: a real-time loop starts only when its
+writers have imported their modules and compiled their decoders, which would otherwise take
+the CPU of its first second).
 At end of input without ``FINISH`` (the parent was killed) the child finishes the file with
 what it received. Its last stdout line is JSON: ``{"written": {topic: n}, "errors": n}`` or
 ``{"failed": "<one line>"}``. The child ignores SIGINT and SIGTERM: the parent's handlers
@@ -38,6 +42,7 @@ from hil.errors import LogFileError
 DROPS: Final = 100  # (DROPS, total dropped, queue bound)
 FINISH: Final = 101  # (FINISH, writer-stats metadata dict)
 BAD: Final = 102  # (BAD, the item with what does not pickle as None, why)
+SYNC: Final = 103  # (SYNC, token): the child answers {"synced": token} on stdout
 
 _LENGTH: Final = struct.Struct("<I")
 _PIPE_SIZE: Final = 1 << 20  # ask for a 1 MiB pipe (Linux F_SETPIPE_SZ): bursts do not block
@@ -78,6 +83,7 @@ class WriterProcess:
             fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), _PIPE_SIZE)
         os.set_blocking(fd, False)  # `write_some` must never wait; `write` waits with select
         self._fd = fd
+        self._stdout_head = b""  # what `wait_synced` read of the child's stdout, for `wait`
 
     @staticmethod
     def pack(items: list[tuple[Any, ...]]) -> bytes:
@@ -115,6 +121,35 @@ class WriterProcess:
         except BlockingIOError:
             return 0
 
+    def wait_synced(self, token: int, timeout_s: float) -> bool:
+        """Wait for the child's ``{"synced": token}`` (the caller sent ``(SYNC, token)``).
+
+        False when ``timeout_s`` passed first or the child ended; the lines read are kept
+        for `wait`, which reads the child's result line after them.
+        """
+        assert self._proc.stdout is not None
+        fd = self._proc.stdout.fileno()  # read raw, before `wait` ever uses the buffered file
+        want = json.dumps({"synced": token}).encode()
+        deadline = time.monotonic() + timeout_s
+        seen = 0  # of _stdout_head, bytes already looked at
+        while True:
+            end = self._stdout_head.find(b"\n", seen)
+            while end >= 0:
+                if self._stdout_head[seen:end].strip() == want:
+                    return True
+                seen = end + 1
+                end = self._stdout_head.find(b"\n", seen)
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            ready, _, _ = select.select([fd], [], [], left)
+            if not ready:
+                return False
+            chunk = os.read(fd, 4096)
+            if not chunk:  # the child ended
+                return False
+            self._stdout_head += chunk
+
     def finish(self, stats: Mapping[str, str]) -> dict[str, Any]:
         """Send ``FINISH``, wait for the child and return its result line."""
         with contextlib.suppress(OSError):  # it died: its result (if any) says why
@@ -126,7 +161,8 @@ class WriterProcess:
         with contextlib.suppress(OSError):
             self._stdin.close()
         assert self._proc.stdout is not None
-        out = self._proc.stdout.read()  # until the child exits (its last line: the result)
+        # until the child exits (its last line: the result)
+        out = self._stdout_head + self._proc.stdout.read()
         self._proc.stdout.close()
         self._proc.wait()
         lines = out.decode("utf-8", "replace").strip().splitlines()
@@ -212,6 +248,8 @@ def serve(
                     sink.report_drops(item[1], item[2])
                 elif tag == BAD:
                     sink.failed(item[1], item[2])
+                elif tag == SYNC:
+                    print(json.dumps({"synced": item[1]}), flush=True)
                 else:
                     if tag == REGISTER and item[2].startswith(DECODED_PREFIX):
                         decoded_ids[item[2][len(DECODED_PREFIX) :]] = item[1]

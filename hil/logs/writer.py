@@ -32,7 +32,7 @@ from hil.errors import DbcError, LogFileError, NodeError
 from hil.logs import frames
 from hil.logs.chunks import ChunkedWriter
 from hil.logs.dbcs import FrameDecoder, attachment_name, load_dbc
-from hil.logs.logproc import DROPS, WriterProcess
+from hil.logs.logproc import DROPS, SYNC, WriterProcess
 from hil.logs.schemas import (
     CONTROLLER_LOOP_SCHEMA,
     CONTROLLER_LOOP_TOPIC,
@@ -76,6 +76,9 @@ non-blocking pump sends one batch per call)."""
 _FORWARD_PERIOD_S: Final = 0.05
 """Time between two batches to a writer process while it keeps up: each batch takes the GIL
 from the loop once (a hand-over costs the loop a wake-up on a busy machine)."""
+SYNC_TIMEOUT_S: Final = 30.0
+"""How long `LogWriter.sync` waits for the writer process by default [s] (its start takes ~1 s
+here, tens under emulation)."""
 
 
 class _BusListener(can.Listener):
@@ -185,6 +188,7 @@ class LogWriter(can.Listener):
         self._pumped = pumped
         self._pending = b""  # the unwritten tail of a batch `pump` could not write at once
         self._pending_n = 0  # the items of that batch
+        self._sync_token = 0
         if not pumped:
             self._thread.start()
 
@@ -473,6 +477,27 @@ class LogWriter(can.Listener):
             self._failed = err
             self._pending = b""
             self.dropped += unsent
+
+    def sync(self, timeout_s: float = SYNC_TIMEOUT_S) -> bool:
+        """Wait until the writer process has handled everything logged so far.
+
+        A real-time loop calls it before its first cycle: the child's start (a fresh
+        interpreter, its imports, the DBC decoders it compiles from the first items) takes
+        about a second of CPU, and on a 2-core host two such children beside the loop cost it
+        missed deadlines (docs/performance.md). True when the child answered within
+        ``timeout_s``; False otherwise (it is slow or ended; `close` reports a failure). Without
+        a writer process there is nothing to wait for: True.
+        """
+        proc = self._proc
+        if proc is None or self._closed or self._failed is not None:
+            return proc is None
+        self._sync_token += 1
+        self._queue.append((SYNC, self._sync_token))
+        if self._pumped:
+            self.pump(block=True)
+        else:
+            self._wake.set()
+        return proc.wait_synced(self._sync_token, timeout_s)
 
     # ------------------------------------------------------------------ shutdown
     def close(self) -> None:

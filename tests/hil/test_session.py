@@ -7,6 +7,8 @@ one node part-way to see how the other reacts.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -15,9 +17,16 @@ from controller.states import Fault, Mode
 from hil.config import load_rig
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all, wait_for
-from hil.runtime.recorder import MemoryRecorder
+from hil.runtime.recorder import MemoryRecorder, NullRecorder
 from hil.scenario import load_scenario
-from hil.session import LOCKSTEP_PUMP_STEPS, _virtual, design, open_node_buses, run_embedded
+from hil.session import (
+    LOCKSTEP_PUMP_STEPS,
+    _virtual,
+    design,
+    open_node_buses,
+    ready_logs,
+    run_embedded,
+)
 from hil.simulation import simulate_paper
 from plant_emulator.faults import FaultPlan
 from plant_emulator.node import EmulatorNode
@@ -298,3 +307,46 @@ def test_real_time_tracks_like_lockstep_with_the_same_command_delay() -> None:
         windows = ctl.tracking.summary()["max_abs_error_per_window_m"]
         late[mode] = max(windows["11-12"])
     assert late["realtime"] == pytest.approx(late["lockstep"], rel=0.1)
+
+
+def test_ready_logs_waits_for_each_writer_and_warns_about_a_late_one() -> None:
+    class Log(NullRecorder):
+        def __init__(self, ready: bool) -> None:
+            self.ready, self.calls = ready, 0
+            self.events: list[tuple[str, str]] = []
+
+        def sync(self, timeout_s: float = 30.0) -> bool:
+            self.calls += 1
+            return self.ready
+
+        def event(self, t_ns: int, level: str, name: str, message: str) -> None:
+            self.events.append((level, message))
+
+    good, late = Log(True), Log(False)
+    assert ready_logs([good, NullRecorder()])
+    assert not ready_logs([good, late], 0.5)
+    assert (good.calls, late.calls) == (2, 1)
+    assert good.events == [] and late.events == [
+        ("WARNING", "log writer process not ready: starting anyway")
+    ]
+
+
+def test_a_real_time_embedded_run_waits_for_its_logs_first() -> None:
+    order: list[str] = []
+
+    class Log(NullRecorder):
+        def sync(self, timeout_s: float = 30.0) -> bool:
+            order.append("sync")
+            return True
+
+        def record(self, topic: str, t_ns: int, data: dict[str, Any]) -> None:
+            if not order or order[-1] != "record":
+                order.append("record")
+
+    cfg = with_changes(NodeConfig(), scenario={"duration": 0.05})
+    run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.05), {"controller": Log()})
+    assert order[0] == "sync" and "record" in order[1:]
+    order.clear()
+    cfg = with_changes(cfg, loop={"mode": "lockstep"})
+    run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.05), {"controller": Log()})
+    assert "sync" not in order  # lockstep: deterministic whatever the writers do

@@ -227,3 +227,37 @@ def test_blocking_pump_waits_for_a_full_pipe_and_loses_nothing(tmp_path: Path) -
     w.close()
     assert w.dropped == 0
     assert w.written["/can/valves/frames"] == n
+
+
+@pytest.mark.parametrize("pumped", [False, True])
+def test_sync_waits_for_the_child_and_the_log_is_unchanged(tmp_path: Path, pumped: bool) -> None:
+    path = tmp_path / "synced.mcap"
+    w = LogWriter(path, process=True, pumped=pumped)
+    _fill(w)
+    assert w.sync(30.0)  # every item before it handled by the child
+    assert w.sync(30.0)  # again: a new token, not the old answer
+    w.log_event(600, "after")
+    w.close()
+    assert w.errors == 2 and w.written["/decoded/VALVE_CMD"] == 300  # the result line is read
+    events = [r["message"] for t, _, r in _rows(path) if t == EVENTS_TOPIC]
+    assert events[-2:] == ["hello", "after"]
+
+
+def test_sync_is_false_when_the_child_is_gone_or_late(tmp_path: Path) -> None:
+    w = LogWriter(tmp_path / "late.mcap", process=True, pumped=True)
+    proc = w._proc
+    assert proc is not None
+    t0 = time.monotonic()
+    assert not proc.wait_synced(12345, 0.2)  # never asked for: the timeout
+    assert 0.15 < time.monotonic() - t0 < 5.0
+    os.kill(proc._proc.pid, signal.SIGKILL)
+    t0 = time.monotonic()
+    assert not w.sync(30.0)  # the child ended: at once, not after the timeout
+    assert time.monotonic() - t0 < 5.0
+    with pytest.raises(LogFileError, match="status -9"):
+        w.close()
+
+
+def test_sync_without_a_writer_process_has_nothing_to_wait_for(tmp_path: Path) -> None:
+    with LogWriter(tmp_path / "thread.mcap") as w:
+        assert w.sync(0.0)
