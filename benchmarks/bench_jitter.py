@@ -35,7 +35,7 @@ from hil.runtime.ratekeeper import Ratekeeper
 from hil.runtime.recorder import Recorder
 from hil.runtime.stats import TimingStats
 from hil.scenario import load_scenario
-from hil.session import design, memory_buses, open_log, serve_both
+from hil.session import design, memory_buses, open_log, ready_logs, serve_both
 from plant_emulator.node import EmulatorNode
 
 EDGES_US = (0, 50, 100, 200, 500, 1000, 2000, 5000, 10**9)
@@ -95,6 +95,7 @@ def main() -> None:
             logs[name] = open_log(cfg, name, out, None, {"mode": "realtime", "bench": "true"})
     emu = EmulatorNode(rig, cfg, scenario, emu_buses, logs.get("emulator"))
     ctl = ControllerNode(rig, cfg, scenario, ctl_buses, params, logs.get("controller"))
+    ready_logs(logs.values())  # as hil run: the writer processes started before the loop
     if args.freeze_gc:
         gc.collect()
         gc.freeze()
