@@ -163,24 +163,34 @@ def open_log(
     return writer
 
 
-def ready_logs(logs: Iterable[Recorder], timeout_s: float | None = None) -> bool:
+def ready_logs(
+    logs: Iterable[Recorder],
+    timeout_s: float | None = None,
+    stop: threading.Event | None = None,
+) -> list[Recorder]:
     """Before a real-time loop: wait for each log's writer process (`LogWriter.sync`).
 
     Their start (a fresh interpreter, imports, the DBC decoders) takes about a second of CPU;
     beside the loop's first cycles on a 2-core host it made 57-344 missed deadlines in the
-    first seconds of a run (docs/performance.md). A writer not ready within ``timeout_s``
-    (default `hil.logs.writer.SYNC_TIMEOUT_S`) gets a warning event in its log and the run
-    starts anyway. True if all were ready.
+    first seconds of a run (docs/performance.md). Each log gets up to ``timeout_s`` (default
+    `hil.logs.writer.SYNC_TIMEOUT_S`); ``stop`` (a signal's event) ends the wait. Returns
+    the logs that were not ready: the caller warns and starts anyway.
     """
-    ok = True
+    late = []
     for log in logs:
         sync = getattr(log, "sync", None)
         if not callable(sync):
             continue
-        if not (sync() if timeout_s is None else sync(timeout_s)):
-            ok = False
-            log.event(0, "WARNING", "log", "log writer process not ready: starting anyway")
-    return ok
+        ok = sync(stop=stop) if timeout_s is None else sync(timeout_s, stop)
+        if not ok:
+            late.append(log)
+        if stop is not None and stop.is_set():
+            break
+    return late
+
+
+LOG_NOT_READY = "log writer process not ready: starting anyway"
+"""The warning event of a log `ready_logs` found not ready."""
 
 
 def run_node(
@@ -246,9 +256,10 @@ def run_embedded(
     gc.collect()
     gc.freeze()
     pumps = [p for r in recs.values() if callable(p := getattr(r, "pump", None))]
-    if cfg.loop.mode == "realtime":
-        ready_logs(recs.values())
     try:
+        if cfg.loop.mode == "realtime":
+            for log in ready_logs(recs.values()):
+                log.event(0, "WARNING", "log", LOG_NOT_READY)
         if cfg.loop.mode == "lockstep":
             loop = _alternate(emu, ctl, cfg.loop.period_ns, progress, pumps)
         else:

@@ -291,7 +291,7 @@ class Encoder:
             if not f.minimum <= x <= f.maximum:
                 return None
             r = round_half_even((x - f.offset) / f.scale)
-            if r < f.field_min or r > f.field_max:  # would wrap around (a > 50-bit signal)
+            if r < f.field_min or r > f.field_max:  # would wrap (limits beyond the field)
                 return None
             f.put(buf, r)
         crc = self.crc

@@ -6,8 +6,9 @@ loop) costs more than the arithmetic itself, so each message is compiled once, i
 packer's and parser's constructors, into straight-line Python:
 
 - `compile_encoder`: ``f(values, counter) -> bytearray | None``. Per signal a range check,
-  ``r = round((v - offset) / scale)``, a check that ``r`` fits the signal's bits (only a
-  signal wider than ~50 bits can fail it: its float limits round past the field) and
+  ``r = round((v - offset) / scale)``, a check that ``r`` fits the signal's bits (only
+  limits beyond the field fail it, or those of a signal wider than ~50 bits, which round
+  past it as floats) and
   ``(r & mask) << shift``, then the counter in bits 8-11 and the CRC in byte 0. None when a
   value is out of range (also NaN) or does not fit: the packer then takes its readable
   path, which raises the `EncodeError` naming the signal. A missing signal
@@ -68,7 +69,7 @@ def encode_values(
         if not s.minimum <= v <= s.maximum:
             return None
         r = round((v - s.offset) / s.scale)
-        if not s.field_min <= r <= s.field_max:  # would wrap around (a > 50-bit signal)
+        if not s.field_min <= r <= s.field_max:  # would wrap (limits beyond the field)
             return None
         raw = (r & s.mask) << s.shift
         if s.big_endian:

@@ -31,8 +31,9 @@ class SignalLayout:
     ``phys = raw * scale + offset``; ``raw_min``/``raw_max`` are the DBC's physical limits in
     raw units, ``minimum``/``maximum`` the physical limits in the signal's unit,
     ``field_min``/``field_max`` the raw values its bits can hold (an encoded raw value outside
-    them would wrap around: the encoders refuse it; only signals wider than ~50 bits, whose
-    float limits round past the field, can get there).
+    them would wrap around: the encoders refuse it; only limits beyond the field get there,
+    which `hil dbc check` reports, or those of a signal wider than ~50 bits, which round past
+    it as floats).
     """
 
     name: str

@@ -185,7 +185,8 @@ class Packer:
             if not s.field_min <= raw <= s.field_max:
                 raise EncodeError(
                     f"message {name}: signal {s.name} = {value!r}{unit} encodes to raw {raw}, "
-                    f"which its {s.length} bits cannot hold (the DBC's limits exceed the field)"
+                    f"which its {s.length} bits cannot hold (limits beyond the field, or "
+                    "rounded past it as floats)"
                 )
         raise AssertionError("the encoder refused values that are all in range")
 

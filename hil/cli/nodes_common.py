@@ -15,6 +15,7 @@ from hil.nodeconfig import NodeConfig
 from hil.runtime.loop import close_all
 from hil.runtime.recorder import EventEcho, Recorder
 from hil.session import (
+    LOG_NOT_READY,
     apply_and_report,
     open_log,
     print_ready,
@@ -50,8 +51,9 @@ def serve(
     try:
         node = make(rig, rec)
         rt = apply_and_report(cfg, rec)
-        if cfg.loop.mode == "realtime":
-            ready_logs([log])  # its writer process started: not beside the first cycles
+        # in real time its writer process starts first, not beside the loop's first cycles
+        if cfg.loop.mode == "realtime" and ready_logs([log], stop=stop):
+            rec.event(0, "WARNING", "log", LOG_NOT_READY)
         print_ready(name)
         loop = run_node(node, cfg, stop, [pump] if callable(pump) else [])
         summary: dict[str, Any] = {

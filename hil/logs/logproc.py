@@ -33,6 +33,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Mapping
 from typing import IO, Any, Final
@@ -46,6 +47,7 @@ SYNC: Final = 103  # (SYNC, token): the child answers {"synced": token} on stdou
 
 _LENGTH: Final = struct.Struct("<I")
 _PIPE_SIZE: Final = 1 << 20  # ask for a 1 MiB pipe (Linux F_SETPIPE_SZ): bursts do not block
+_POLL_S: Final = 0.1  # waits for the child check their stop event this often
 
 
 class WriterProcess:
@@ -121,11 +123,18 @@ class WriterProcess:
         except BlockingIOError:
             return 0
 
-    def wait_synced(self, token: int, timeout_s: float) -> bool:
+    @property
+    def stdin_fd(self) -> int:
+        """The pipe to the child (non-blocking), e.g. to wait until it takes more."""
+        return self._fd
+
+    def wait_synced(
+        self, token: int, timeout_s: float, stop: threading.Event | None = None
+    ) -> bool:
         """Wait for the child's ``{"synced": token}`` (the caller sent ``(SYNC, token)``).
 
-        False when ``timeout_s`` passed first or the child ended; the lines read are kept
-        for `wait`, which reads the child's result line after them.
+        False when ``timeout_s`` passed first, ``stop`` was set or the child ended; the
+        lines read are kept for `wait`, which reads the child's result line after them.
         """
         assert self._proc.stdout is not None
         fd = self._proc.stdout.fileno()  # read raw, before `wait` ever uses the buffered file
@@ -140,11 +149,11 @@ class WriterProcess:
                 seen = end + 1
                 end = self._stdout_head.find(b"\n", seen)
             left = deadline - time.monotonic()
-            if left <= 0:
+            if left <= 0 or (stop is not None and stop.is_set()):
                 return False
-            ready, _, _ = select.select([fd], [], [], left)
+            ready, _, _ = select.select([fd], [], [], min(left, _POLL_S))
             if not ready:
-                return False
+                continue
             chunk = os.read(fd, 4096)
             if not chunk:  # the child ended
                 return False
@@ -165,11 +174,17 @@ class WriterProcess:
         out = self._stdout_head + self._proc.stdout.read()
         self._proc.stdout.close()
         self._proc.wait()
-        lines = out.decode("utf-8", "replace").strip().splitlines()
-        try:
-            result: dict[str, Any] = json.loads(lines[-1]) if lines else {}
-        except ValueError:
-            result = {}
+        result: dict[str, Any] = {}
+        # the last line that is a result ({"synced": ...} answers come before it; a child
+        # killed after one leaves no result: "exited with status N" below)
+        for line in reversed(out.decode("utf-8", "replace").strip().splitlines()):
+            try:
+                parsed = json.loads(line)
+            except ValueError:
+                continue
+            if isinstance(parsed, dict) and ("written" in parsed or "failed" in parsed):
+                result = parsed
+            break
         if not result:
             result = {"failed": f"log writer process exited with status {self._proc.returncode}"}
         return result

@@ -16,6 +16,7 @@ Setup calls (`LogWriter.register_json_topic`, `LogWriter.add_dbc`, `LogWriter.ad
 from __future__ import annotations
 
 import os
+import select
 import signal
 import threading
 import time
@@ -453,8 +454,7 @@ class LogWriter(can.Listener):
             if self._pending:  # the tail of a batch the pipe had no room for last time
                 unsent = self._pending_n
                 if block:
-                    proc.write(self._pending)
-                    self._pending = b""
+                    self._write_pending(proc)
                 else:
                     self._pending = self._pending[proc.write_some(self._pending) :]
                     if self._pending:
@@ -465,7 +465,8 @@ class LogWriter(can.Listener):
                 unsent = len(batch)
                 data = proc.pack(batch)
                 if block:
-                    proc.write(data)
+                    self._pending, self._pending_n = data, len(batch)
+                    self._write_pending(proc)
                 else:
                     rest = data[proc.write_some(data) :]
                     if rest:
@@ -478,26 +479,46 @@ class LogWriter(can.Listener):
             self._pending = b""
             self.dropped += unsent
 
-    def sync(self, timeout_s: float = SYNC_TIMEOUT_S) -> bool:
+    def sync(self, timeout_s: float = SYNC_TIMEOUT_S, stop: threading.Event | None = None) -> bool:
         """Wait until the writer process has handled everything logged so far.
 
         A real-time loop calls it before its first cycle: the child's start (a fresh
         interpreter, its imports, the DBC decoders it compiles from the first items) takes
         about a second of CPU, and on a 2-core host two such children beside the loop cost it
         missed deadlines (docs/performance.md). True when the child answered within
-        ``timeout_s``; False otherwise (it is slow or ended; `close` reports a failure). Without
-        a writer process there is nothing to wait for: True.
+        ``timeout_s``; False when it did not, when ``stop`` was set (a signal) or when it
+        ended (`close` reports that). Nothing is lost either way: what is not in the pipe yet
+        stays queued. Without a writer process there is nothing to wait for: True.
         """
         proc = self._proc
         if proc is None or self._closed or self._failed is not None:
             return proc is None
+        deadline = time.monotonic() + timeout_s
         self._sync_token += 1
         self._queue.append((SYNC, self._sync_token))
-        if self._pumped:
-            self.pump(block=True)
-        else:
-            self._wake.set()
-        return proc.wait_synced(self._sync_token, timeout_s)
+        if self._pumped:  # into the pipe without blocking past the deadline (`pump` never does)
+            while self._queue or self._pending:
+                self.pump()
+                if self._failed is not None:
+                    return False
+                if not (self._queue or self._pending):
+                    break
+                left = deadline - time.monotonic()
+                if left <= 0 or (stop is not None and stop.is_set()):
+                    return False
+                select.select([], [proc.stdin_fd], [], min(left, 0.1))
+        # (the forwarding thread sends it within its period; waking it would leave `_wake` set)
+        return proc.wait_synced(self._sync_token, max(0.0, deadline - time.monotonic()), stop)
+
+    def _write_pending(self, proc: WriterProcess) -> None:
+        """Write `_pending` whole, waiting while the pipe is full. What is not written yet
+        stays in `_pending` (an interrupt meanwhile leaves the stream whole: `close` sends
+        the rest first)."""
+        while self._pending:
+            n = proc.write_some(self._pending)
+            self._pending = self._pending[n:]
+            if self._pending:
+                select.select([], [proc.stdin_fd], [], None)
 
     # ------------------------------------------------------------------ shutdown
     def close(self) -> None:

@@ -7,6 +7,7 @@ one node part-way to see how the other reacts.
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,7 @@ from hil.runtime.recorder import MemoryRecorder, NullRecorder
 from hil.scenario import load_scenario
 from hil.session import (
     LOCKSTEP_PUMP_STEPS,
+    LOG_NOT_READY,
     _virtual,
     design,
     open_node_buses,
@@ -309,44 +311,51 @@ def test_real_time_tracks_like_lockstep_with_the_same_command_delay() -> None:
     assert late["realtime"] == pytest.approx(late["lockstep"], rel=0.1)
 
 
-def test_ready_logs_waits_for_each_writer_and_warns_about_a_late_one() -> None:
+def test_ready_logs_waits_for_each_writer_and_returns_the_late_ones() -> None:
     class Log(NullRecorder):
         def __init__(self, ready: bool) -> None:
             self.ready, self.calls = ready, 0
-            self.events: list[tuple[str, str]] = []
+            self.stops: list[threading.Event | None] = []
 
-        def sync(self, timeout_s: float = 30.0) -> bool:
+        def sync(self, timeout_s: float = 30.0, stop: threading.Event | None = None) -> bool:
             self.calls += 1
+            self.stops.append(stop)
             return self.ready
 
-        def event(self, t_ns: int, level: str, name: str, message: str) -> None:
-            self.events.append((level, message))
-
     good, late = Log(True), Log(False)
-    assert ready_logs([good, NullRecorder()])
-    assert not ready_logs([good, late], 0.5)
+    assert ready_logs([good, NullRecorder()]) == []
+    assert ready_logs([good, late], 0.5) == [late]
     assert (good.calls, late.calls) == (2, 1)
-    assert good.events == [] and late.events == [
-        ("WARNING", "log writer process not ready: starting anyway")
-    ]
+    stop = threading.Event()
+    stop.set()  # a signal: the logs after the first are not waited for
+    assert ready_logs([late, good], 0.5, stop) == [late]
+    assert late.stops[-1] is stop and good.calls == 2
 
 
 def test_a_real_time_embedded_run_waits_for_its_logs_first() -> None:
     order: list[str] = []
+    events: list[tuple[str, str]] = []
 
     class Log(NullRecorder):
-        def sync(self, timeout_s: float = 30.0) -> bool:
+        def __init__(self, ready: bool) -> None:
+            self.ready = ready
+
+        def sync(self, timeout_s: float = 30.0, stop: threading.Event | None = None) -> bool:
             order.append("sync")
-            return True
+            return self.ready
 
         def record(self, topic: str, t_ns: int, data: dict[str, Any]) -> None:
             if not order or order[-1] != "record":
                 order.append("record")
 
+        def event(self, t_ns: int, level: str, name: str, message: str) -> None:
+            events.append((level, message))
+
     cfg = with_changes(NodeConfig(), scenario={"duration": 0.05})
-    run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.05), {"controller": Log()})
+    run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.05), {"controller": Log(False)})
     assert order[0] == "sync" and "record" in order[1:]
+    assert events[0] == ("WARNING", LOG_NOT_READY)  # not ready: a warning, and it runs
     order.clear()
     cfg = with_changes(cfg, loop={"mode": "lockstep"})
-    run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.05), {"controller": Log()})
+    run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.05), {"controller": Log(True)})
     assert "sync" not in order  # lockstep: deterministic whatever the writers do

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import random
+from pathlib import Path
 
 import pytest
 from cantools.database.can import Database
@@ -15,9 +16,12 @@ from hil.can.codegen import (
     decode_values,
     encode_values,
 )
+from hil.can.database import load_dbc
 from hil.can.e2e import reference_crc
 from hil.can.layout import MessageLayout, message_layout
 from hil.errors import DbcError
+
+FILES = Path(__file__).resolve().parents[2] / "files" / "dbc"
 
 
 def _layouts(*dbs: Database) -> list[MessageLayout]:
@@ -55,7 +59,7 @@ def test_encoder_is_the_readable_form(
     valves_db: Database, sensors_db: Database, minimal_db: Database
 ) -> None:
     rng = random.Random(7)
-    layouts = _layouts(valves_db, sensors_db, minimal_db)
+    layouts = _layouts(valves_db, sensors_db, minimal_db, load_dbc(FILES / "wide.dbc"))
     assert any(lay.has_big_endian for lay in layouts)  # the Motorola path is exercised
     n_none = 0
     for lay in layouts:
@@ -75,7 +79,7 @@ def test_decoder_is_the_readable_form(
 ) -> None:
     rng = random.Random(11)
     n_none = 0
-    for lay in _layouts(valves_db, sensors_db, minimal_db):
+    for lay in _layouts(valves_db, sensors_db, minimal_db, load_dbc(FILES / "wide.dbc")):
         fast = compile_decoder(lay)
         for _ in range(400):
             data = bytes(rng.randrange(256) for _ in range(lay.spec.length))
@@ -83,8 +87,9 @@ def test_decoder_is_the_readable_form(
             got = fast(bytearray(data) if rng.random() < 0.5 else data)
             assert _same(got, want), (lay.spec.name, data.hex())
             n_none += got is None
-        # in-range payloads as the packer makes them decode to dicts
-        values = {s.name: s.minimum for s in lay.signals}
+        # in-range payloads as the packer makes them decode to dicts (mid-range: some of
+        # wide.dbc's limits lie beyond their fields and do not encode)
+        values = {s.name: (s.minimum + s.maximum) / 2 for s in lay.signals}
         payload = encode_values(lay, values, 0)
         assert payload is not None
         assert fast(payload) is not None

@@ -236,6 +236,10 @@ def test_sync_waits_for_the_child_and_the_log_is_unchanged(tmp_path: Path, pumpe
     _fill(w)
     assert w.sync(30.0)  # every item before it handled by the child
     assert w.sync(30.0)  # again: a new token, not the old answer
+    proc = w._proc
+    assert proc is not None
+    assert not proc.wait_synced(99, 0.2)  # a token never sent: the earlier answers do not count
+    assert not w._wake.is_set()  # the forwarding thread (pumped=False) still waits its period
     w.log_event(600, "after")
     w.close()
     assert w.errors == 2 and w.written["/decoded/VALVE_CMD"] == 300  # the result line is read
@@ -261,3 +265,43 @@ def test_sync_is_false_when_the_child_is_gone_or_late(tmp_path: Path) -> None:
 def test_sync_without_a_writer_process_has_nothing_to_wait_for(tmp_path: Path) -> None:
     with LogWriter(tmp_path / "thread.mcap") as w:
         assert w.sync(0.0)
+
+
+@pytest.mark.parametrize("pumped", [False, True])
+def test_a_child_killed_after_a_sync_is_still_an_error(tmp_path: Path, pumped: bool) -> None:
+    """Its last stdout line is then an answer, not a result: no silent success."""
+    w = LogWriter(tmp_path / "killed.mcap", process=True, pumped=pumped)
+    w.log_event(1, "x")
+    assert w.sync(30.0)
+    proc = w._proc
+    assert proc is not None
+    os.kill(proc._proc.pid, signal.SIGKILL)
+    proc._proc.wait()
+    with pytest.raises(LogFileError, match="status -9"):
+        w.close()
+
+
+def test_sync_with_a_stalled_child_keeps_to_its_timeout_and_loses_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "stalled.mcap"
+    w = LogWriter(path, process=True, pumped=True)
+    proc = w._proc
+    assert proc is not None
+    assert w.sync(30.0)
+    os.kill(proc._proc.pid, signal.SIGSTOP)
+    try:
+        for i in range(30_000):  # more than the pipe takes while nobody reads it
+            w.log_event(10 + i, "x" * 100)
+        t0 = time.monotonic()
+        assert not w.sync(0.5)
+        assert time.monotonic() - t0 < 5.0
+        stop = threading.Event()
+        stop.set()
+        t0 = time.monotonic()
+        assert not w.sync(30.0, stop)  # a signal ends the wait at once
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        os.kill(proc._proc.pid, signal.SIGCONT)
+    w.close()
+    assert w.dropped == 0
+    events = [r["message"] for t, _, r in _rows(path) if t == EVENTS_TOPIC]
+    assert len(events) == 30_000
