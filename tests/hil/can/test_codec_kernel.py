@@ -7,9 +7,7 @@ or pure), so both are checked.
 from __future__ import annotations
 
 import dataclasses
-import math
 import random
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,48 +23,12 @@ from hil.can.codegen import (
 )
 from hil.can.database import load_dbc
 from hil.can.e2e import reference_crc
-from hil.can.layout import MessageLayout, message_layout
+from hil.can.layout import MessageLayout
 from hil.can.packer import Packer
 from hil.can.parser import Parser
 from hil.native import is_compiled
 
-FILES = Path(__file__).resolve().parents[2] / "files" / "dbc"
-
-
-def _layouts(*dbs: Database) -> list[MessageLayout]:
-    return [message_layout(db, m) for db in dbs for m in db.messages]
-
-
-def _plain_values(rng: random.Random, lay: MessageLayout) -> dict[str, object]:
-    """Floats and ints, in range, at the limits, just outside, or not finite."""
-    out: dict[str, object] = {}
-    for s in lay.signals:
-        pick = rng.random()
-        v: object
-        if pick < 0.1:
-            v = s.minimum
-        elif pick < 0.2:
-            v = s.maximum
-        elif pick < 0.25:
-            v = rng.choice([math.nan, math.inf, -math.inf, s.maximum + s.scale, -0.0])
-        elif pick < 0.3:
-            big = codec_kernel.MAX_EXACT_INT  # larger ints: the packer's slow path (below)
-            v = rng.randint(max(math.ceil(s.minimum), -big), min(math.floor(s.maximum), big))
-        elif pick < 0.32:
-            v = rng.choice([True, False])
-        else:
-            v = rng.uniform(s.minimum, s.maximum)
-        out[s.name] = v
-    return out
-
-
-def _same(a: object, b: object) -> bool:
-    """Equal, and floats bit for bit (also the sign of zero)."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, float) or isinstance(b, float):
-        return type(a) is type(b) and math.copysign(1, a) == math.copysign(1, b) and a == b  # type: ignore[arg-type]
-    return a == b
+from .codec_cases import WIDE_DBC, message_layouts, random_values, same
 
 
 @pytest.fixture
@@ -74,7 +36,7 @@ def layouts(valves_db: Database, sensors_db: Database, minimal_db: Database) -> 
     """Every message of every DBC, and each again without E2E protection (no counter, no CRC:
     every DBC message of the rig is protected). ``wide.dbc``: what the rig's DBCs do not have
     (33..64-bit signals of both byte orders, 0-, 1- and 64-byte frames, a negative scale)."""
-    out = _layouts(valves_db, sensors_db, minimal_db, load_dbc(FILES / "wide.dbc"))
+    out = message_layouts(valves_db, sensors_db, minimal_db, load_dbc(WIDE_DBC))
     assert any(lay.has_big_endian for lay in out)  # the Motorola path is exercised
     assert max(s.length for lay in out for s in lay.signals) == 64
     assert {0, 1, 64} <= {lay.spec.length for lay in out}
@@ -87,9 +49,9 @@ def test_encoder_is_the_readable_form(layouts: list[MessageLayout]) -> None:
     for lay in layouts:
         enc = kernel_encoder(lay)
         for _ in range(400):
-            values = _plain_values(rng, lay)
+            values = random_values(rng, lay)
             counter = rng.randrange(16)
-            want = encode_values(lay, values, counter)  # type: ignore[arg-type]
+            want = encode_values(lay, values, counter)
             got = enc.encode(values, counter)
             assert got == want, (lay.spec.name, values)
             assert got is None or type(got) is bytearray
@@ -127,7 +89,7 @@ def test_decoder_is_the_readable_form(layouts: list[MessageLayout]) -> None:
             data = bytes(rng.randrange(256) for _ in range(lay.spec.length))
             want = decode_values(lay, data)
             got = dec.decode(bytearray(data) if rng.random() < 0.5 else data)
-            assert _same(got, want), (lay.spec.name, data.hex())
+            assert same(got, want), (lay.spec.name, data.hex())
             n_none += got is None
         # in-range payloads as the packer makes them decode to dicts (the middle of each
         # range: in wide.dbc some limits lie beyond their fields, and do not encode)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import random
-from pathlib import Path
 
 import pytest
 from cantools.database.can import Database
@@ -21,51 +20,20 @@ from hil.can.e2e import reference_crc
 from hil.can.layout import MessageLayout, message_layout
 from hil.errors import DbcError
 
-FILES = Path(__file__).resolve().parents[2] / "files" / "dbc"
-
-
-def _layouts(*dbs: Database) -> list[MessageLayout]:
-    return [message_layout(db, m) for db in dbs for m in db.messages]
-
-
-def _random_values(rng: random.Random, lay: MessageLayout) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for s in lay.signals:
-        pick = rng.random()
-        if pick < 0.1:
-            v = s.minimum
-        elif pick < 0.2:
-            v = s.maximum
-        elif pick < 0.25:
-            v = rng.choice([math.nan, math.inf, -math.inf, s.maximum + s.scale, -0.0])
-        elif pick < 0.3:
-            v = rng.randint(math.ceil(s.minimum), math.floor(s.maximum))  # an int value
-        else:
-            v = rng.uniform(s.minimum, s.maximum)
-        out[s.name] = v
-    return out
-
-
-def _same(a: object, b: object) -> bool:
-    """Equal, and floats bit for bit (also the sign of zero)."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, float) or isinstance(b, float):
-        return type(a) is type(b) and math.copysign(1, a) == math.copysign(1, b) and a == b  # type: ignore[arg-type]
-    return a == b
+from .codec_cases import WIDE_DBC, message_layouts, random_values, same
 
 
 def test_encoder_is_the_readable_form(
     valves_db: Database, sensors_db: Database, minimal_db: Database
 ) -> None:
     rng = random.Random(7)
-    layouts = _layouts(valves_db, sensors_db, minimal_db, load_dbc(FILES / "wide.dbc"))
+    layouts = message_layouts(valves_db, sensors_db, minimal_db, load_dbc(WIDE_DBC))
     assert any(lay.has_big_endian for lay in layouts)  # the Motorola path is exercised
     n_none = 0
     for lay in layouts:
         fast = compile_encoder(lay)
         for _ in range(400):
-            values = _random_values(rng, lay)
+            values = random_values(rng, lay)
             counter = rng.randrange(16)
             want = encode_values(lay, values, counter)
             got = fast(values, counter)
@@ -79,13 +47,13 @@ def test_decoder_is_the_readable_form(
 ) -> None:
     rng = random.Random(11)
     n_none = 0
-    for lay in _layouts(valves_db, sensors_db, minimal_db, load_dbc(FILES / "wide.dbc")):
+    for lay in message_layouts(valves_db, sensors_db, minimal_db, load_dbc(WIDE_DBC)):
         fast = compile_decoder(lay)
         for _ in range(400):
             data = bytes(rng.randrange(256) for _ in range(lay.spec.length))
             want = decode_values(lay, data)
             got = fast(bytearray(data) if rng.random() < 0.5 else data)
-            assert _same(got, want), (lay.spec.name, data.hex())
+            assert same(got, want), (lay.spec.name, data.hex())
             n_none += got is None
         # in-range payloads as the packer makes them decode to dicts (mid-range: some of
         # wide.dbc's limits lie beyond their fields and do not encode)
@@ -105,7 +73,7 @@ def test_decoder_matches_cantools(
             lay = message_layout(db, m)
             fast = compile_decoder(lay)
             for _ in range(50):
-                values = _random_values(rng, lay)
+                values = random_values(rng, lay)
                 values = {
                     k: v if s.minimum <= v <= s.maximum else s.minimum
                     for (k, v), s in zip(values.items(), lay.signals, strict=True)
@@ -121,7 +89,7 @@ def test_decoder_matches_cantools(
 
 def test_crc_is_the_table_crc_and_cantools(valves_db: Database, sensors_db: Database) -> None:
     rng = random.Random(5)
-    for lay in _layouts(valves_db, sensors_db):
+    for lay in message_layouts(valves_db, sensors_db):
         if lay.crc is None:
             continue
         fast = compile_crc(lay.crc)
