@@ -191,7 +191,14 @@ def physical_to_raw_bounds(signal: Signal) -> tuple[int, int]:
 
     A bound within 1e-6 raw steps of an integer counts as that integer, so that a limit like
     8 m at 1e-6 m per bit gives exactly 8_000_000 despite floating-point division.
+
+    Raises
+    ------
+    DbcError
+        A scale of 0, or limits that are no finite raw value at the signal's scale.
     """
+    if not signal.scale or not math.isfinite(signal.scale):
+        raise DbcError(f"signal {signal.name}: scale {signal.scale!r} (must be finite, not 0)")
     lo_raw, hi_raw = raw_limits(signal)
     if signal.minimum is None or signal.maximum is None:
         return lo_raw, hi_raw
@@ -202,6 +209,11 @@ def physical_to_raw_bounds(signal: Signal) -> tuple[int, int]:
 
     a = (signal.minimum - signal.offset) / signal.scale
     b = (signal.maximum - signal.offset) / signal.scale
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise DbcError(
+            f"signal {signal.name}: limits [{signal.minimum:g}, {signal.maximum:g}] are no "
+            f"finite raw value at scale {signal.scale:g}"
+        )
     if signal.scale < 0:
         a, b = b, a
     return snap(a, math.ceil), snap(b, math.floor)
@@ -258,7 +270,11 @@ def _check_signal(message: Message, s: Signal, where: str) -> list[str]:
         if s.minimum > s.maximum:
             out.append(f"{here}: minimum {s.minimum} > maximum {s.maximum}")
         lo_raw, hi_raw = raw_limits(s)
-        lo, hi = physical_to_raw_bounds(s)
+        try:
+            lo, hi = physical_to_raw_bounds(s)
+        except DbcError as err:
+            out.append(f"{where}: {err}")
+            lo, hi = lo_raw, hi_raw  # reported: no range check on top
         if lo < lo_raw or hi > hi_raw:
             out.append(
                 f"{here}: range [{s.minimum}, {s.maximum}] needs raw values [{lo}, {hi}] but "

@@ -157,6 +157,8 @@ def _mutated(tmp_path, old, new):
         ("Counter : 8|4@1+", "Counter : 8|4@1-", "expects Counter at bit 8, 4 bits, unsigned"),
         ('BA_ "GenMsgCycleTime" BO_ 1280 2;', 'BA_ "GenMsgCycleTime" BO_ 1280 4;', "must declare"),
         ('BA_ "BusName" "test";', "", "no BusName network attribute"),
+        ("(0.01,0) [-100|100]", "(1e-307,0) [-100|100]", "are no finite raw value at scale"),
+        ("(0.01,0) [-100|100]", "(0,0) [-100|100]", "signal Level: scale 0 (must be finite"),
     ],
 )
 def test_each_rule_reports_its_violation(tmp_path, old, new, expected):
