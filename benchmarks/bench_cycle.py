@@ -3,14 +3,15 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_cycle.py [--duration S] [--freeze-gc]
-        [--writer {pumped,thread}]
+        [--writer {pumped,thread}] [--scenario NAME]
 
 The embedded pair of ``hil run --bus virtual`` (`hil.session`: both nodes, in-process
-`MemoryBus`), stepped in lockstep like `hil.session.run_embedded`, paper scenario. Only the
-controller's part of each step is timed: frames in (``wait_for``: receive, E2E/counter/range
-checks, decode) -> state machine and checks -> control law -> safety supervisor -> frames out
-(pack, send) -> log queue (the controller's `LogWriter`).
-Cycles of the RUNNING state (the law runs) are reported separately from all cycles.
+`MemoryBus`), stepped in lockstep like `hil.session.run_embedded`, paper scenario (or
+``--scenario``, e.g. ``tilt``). Only the controller's part of each step is timed: frames in
+(``wait_for``: receive, E2E/counter/range checks, decode) -> state machine and checks ->
+control law -> safety supervisor -> frames out (pack, send) -> log queue (the controller's
+`LogWriter`). The emulator's cycle is timed too, for comparison. Cycles of the RUNNING
+state (the law runs) are reported separately from all cycles.
 
 The log is forwarded to its writer process as in a real-time node (``hil controller``,
 `hil.session.run_node`): by the loop after each cycle (``pumped``, `LogWriter.pump`, timed
@@ -53,6 +54,7 @@ def main() -> None:
         default="pumped",
         help="who forwards the log to its writer process: the loop after each cycle, or a thread",
     )
+    ap.add_argument("--scenario", default="paper", help="built-in scenario or scenario file")
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="bench_cycle_"))
     cfg = with_changes(
@@ -62,8 +64,8 @@ def main() -> None:
         log={"dir": str(out)},
     )
     rig = load_rig(None)
-    scenario = load_scenario("paper", rig.n_legs, args.duration)
-    params = design(cfg, rig)
+    scenario = load_scenario(args.scenario, rig.n_legs, args.duration)
+    params = design(cfg, rig, scenario)
     net = MemoryNetwork()
     emu_buses, ctl_buses = memory_buses(net, "emulator"), memory_buses(net, "controller")
     pumped = args.writer == "pumped"
@@ -80,6 +82,7 @@ def main() -> None:
     running = np.zeros(n_max, dtype=bool)
     pump_wall = np.zeros(n_max, dtype=np.int64)
     pump_cpu = np.zeros(n_max, dtype=np.int64)
+    emu_wall = np.zeros(n_max, dtype=np.int64)
     if args.freeze_gc:
         gc.collect()
         gc.freeze()
@@ -89,10 +92,12 @@ def main() -> None:
     try:
         while not ctl.finished() and step < n_max:
             t_ns = step * period_ns
+            t0 = clock()
             exp = emu.expected(step)
             if exp:
                 wait_for(emu, exp, t_ns, 0.0)
             emu.cycle(step, t_ns)
+            emu_wall[step] = clock() - t0
             calls = ctl.law_calls
             c0, t0 = cpu_clock(), clock()
             exp = ctl.expected(step)
@@ -119,8 +124,12 @@ def main() -> None:
     print(
         f"bench_cycle: controller cycle, lockstep over MemoryBus, logging on "
         f"({'pumped by the loop' if pumped else 'forwarded by a thread'}), "
-        f"{args.duration:g} s paper scenario, gc {'frozen' if args.freeze_gc else 'on'}; "
+        f"{args.duration:g} s {args.scenario} scenario, gc {'frozen' if args.freeze_gc else 'on'}; "
         f"{machine()}"
+    )
+    print(
+        f"  controller: final state {ctl.mode.name}, fault {ctl.fault.name}, "
+        f"{ctl.law_calls} law ticks"
     )
     print(f"  RUNNING cycles: {fmt(summary_us(w[r]))}")
     print(f"  all cycles:     {fmt(summary_us(w))}")
@@ -129,6 +138,7 @@ def main() -> None:
         f"  share of one core at {rate:g} Hz (loop thread CPU, RUNNING): {share:5.1f} %"
         f"  (wall-based: {float(w[r].mean()) * 1e-9 * rate * 100.0:5.1f} %)"
     )
+    print(f"  emulator cycle (for comparison, RUNNING): {fmt(summary_us(emu_wall[:step][r]))}")
     if pump is not None:
         pw, pc = pump_wall[:step], pump_cpu[:step]
         print(f"  pump after each cycle: {fmt(summary_us(pw))}")

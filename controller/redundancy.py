@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from controller.law import ControllerParams, ControllerState, Internals, servo_update
 from controller.linearization import coordinates, solve_input
 from hil.errors import DesignError
+from hil.kinematics import leg_statics
 
 FloatArray = NDArray[np.float64]
 
@@ -82,6 +83,9 @@ class LegMotion:
         ``J_w^+T I_w J_w^+``, kg.
     n : ndarray
         Unit internal direction (null vector of ``J_w^T``).
+
+    A table of motions (`hil.taskspace.LegTargets.motions`) holds the same fields with a
+    leading time axis; `at` takes one row of it.
     """
 
     y: FloatArray
@@ -94,6 +98,20 @@ class LegMotion:
     M_leg: FloatArray
     n: FloatArray
 
+    def at(self, i: int) -> LegMotion:
+        """Row ``i`` of a table of motions (views into its arrays)."""
+        return LegMotion(
+            y=self.y[i],
+            yd=self.yd[i],
+            ydd=self.ydd[i],
+            yddd=self.yddd[i],
+            F=self.F[i],
+            dF=self.dF[i],
+            M_inv=self.M_inv[i],
+            M_leg=self.M_leg[i],
+            n=self.n[i],
+        )
+
 
 def leg_space_inertia(
     J_w: FloatArray, I_w: FloatArray
@@ -102,18 +120,19 @@ def leg_space_inertia(
 
     Parameters
     ----------
-    J_w : ndarray, shape (4, 3)
-        ``dL/dt = J_w omega`` (`hil.kinematics.jacobian_omega`), m.
-    I_w : ndarray, shape (3, 3)
-        Platform inertia about B_5 in {A}, kg m^2.
+    J_w : ndarray, shape (..., 4, 3)
+        ``dL/dt = J_w omega`` (`hil.kinematics.jacobian_omega`), m; a stack of poses is
+        computed at once.
+    I_w : ndarray, shape (..., 3, 3)
+        Platform inertia about B_5 in {A}, kg m^2, at the same poses.
 
     Returns
     -------
-    M_inv : ndarray, shape (4, 4)
+    M_inv : ndarray, shape (..., 4, 4)
         1/kg.
-    M_leg : ndarray, shape (4, 4)
+    M_leg : ndarray, shape (..., 4, 4)
         kg; ``M_inv @ M_leg`` is the projector onto the range of ``J_w``.
-    n : ndarray, shape (4,)
+    n : ndarray, shape (..., 4)
         Unit vector with ``J_w^T n = 0`` and ``sum(n) >= 0``.
 
     Raises
@@ -121,18 +140,20 @@ def leg_space_inertia(
     DesignError
         Wrong shapes or a rank-deficient ``J_w``.
     """
-    if J_w.shape != (4, 3) or I_w.shape != (3, 3):
+    if J_w.shape[-2:] != (4, 3) or I_w.shape[-2:] != (3, 3) or J_w.shape[:-2] != I_w.shape[:-2]:
         raise DesignError(
-            f"leg_space_inertia: expected J_w (4, 3), I_w (3, 3), got {J_w.shape}, {I_w.shape}"
+            f"leg_space_inertia: expected J_w (..., 4, 3), I_w (..., 3, 3) over the same poses, "
+            f"got {J_w.shape}, {I_w.shape}"
         )
-    U, s, Vt = np.linalg.svd(J_w, full_matrices=True)
-    if not s[-1] > 1e-9 * s[0]:
-        raise DesignError(f"leg_space_inertia: J_w is singular (singular values {s})")
-    J_pinv = (Vt.T / s) @ U[:, :3].T  # (3, 4)
-    M_inv = J_w @ np.linalg.solve(I_w, J_w.T)
-    M_leg = J_pinv.T @ I_w @ J_pinv
-    n = U[:, 3] if U[:, 3].sum() >= 0 else -U[:, 3]
-    return M_inv, M_leg, n.copy()
+    J_pinv, n, cond = leg_statics(J_w)
+    singular = ~(cond < 1e9)
+    if np.any(singular):
+        first = cond[tuple(np.argwhere(singular)[0])] if singular.ndim else cond
+        raise DesignError(f"leg_space_inertia: J_w is singular (condition number {first:.3g})")
+    J_T = np.swapaxes(J_w, -1, -2)
+    M_inv = J_w @ np.linalg.solve(I_w, J_T)
+    M_leg = np.swapaxes(J_pinv, -1, -2) @ I_w @ J_pinv
+    return M_inv, M_leg, n
 
 
 def step(

@@ -37,6 +37,7 @@ and ``J = J_w E(rpy)`` (`rpy_rate_matrix`). Statics by virtual work: ``tau = J_w
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Final, NamedTuple
 
@@ -199,15 +200,27 @@ def _single(geom: Geometry, rpy: npt.ArrayLike) -> FloatArray:
     return a
 
 
-def _check_rank(geom: Geometry, s: FloatArray, rpy: FloatArray) -> None:
-    """Reject a pose whose singular values ``s`` (descending) exceed ``cond_max``."""
-    if not s[-1] * geom.cond_max > s[0]:
-        deg = ", ".join(f"{math.degrees(v):.3f}" for v in rpy)
-        cond = s[0] / s[-1] if s[-1] > 0 else math.inf
+def _check_cond(geom: Geometry, cond: FloatArray, rpy: FloatArray) -> None:
+    """Reject poses whose Jacobian condition number ``cond`` (shape (...)) exceeds ``cond_max``.
+
+    ``rpy`` (shape (..., 3)) names the first such pose in the message.
+    """
+    bad = ~(cond <= geom.cond_max)
+    if np.any(bad):
+        idx = tuple(np.argwhere(bad)[0]) if bad.ndim else ()
+        deg = ", ".join(f"{math.degrees(v):.3f}" for v in rpy[idx])
         raise KinematicsError(
-            f"rpy = ({deg}) deg: singular pose, Jacobian condition number {cond:.3g} exceeds "
-            f"{geom.cond_max:.3g} (rank-deficient: the legs do not control every rotation)"
+            f"rpy = ({deg}) deg: singular pose, Jacobian condition number {cond[idx]:.3g} "
+            f"exceeds {geom.cond_max:.3g} (rank-deficient: the legs do not control every "
+            f"rotation)"
         )
+
+
+def _cond_of_singular_values(s: FloatArray) -> FloatArray:
+    """``s_max / s_min`` of descending singular values (..., k); ``inf`` where ``s_min == 0``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out: FloatArray = np.where(s[..., -1] > 0, s[..., 0] / s[..., -1], np.inf)
+    return out
 
 
 # --- poses -----------------------------------------------------------------------------------
@@ -299,7 +312,7 @@ def leg_geometry(geom: Geometry, R: FloatArray) -> tuple[FloatArray, FloatArray,
     L : ndarray, shape (..., 4)
         Leg lengths, m.
     """
-    r = np.einsum("...jk,ik->...ij", R, geom.platform_joints)
+    r = geom.platform_joints @ np.swapaxes(R, -1, -2)  # R b_i for each row i
     v = r + (geom.centre - geom.base_joints)
     L = np.sqrt(np.einsum("...ij,...ij->...i", v, v))
     return r, v / L[..., None], L
@@ -364,7 +377,7 @@ def jacobian(geom: Geometry, rpy: npt.ArrayLike) -> FloatArray:
 def condition_number(geom: Geometry, rpy: npt.ArrayLike) -> float:
     """Condition number of ``J_w`` at one pose (``inf`` if rank-deficient)."""
     s = np.linalg.svd(jacobian_omega(geom, _single(geom, rpy)), compute_uv=False)
-    return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+    return float(_cond_of_singular_values(np.asarray(s, dtype=float)))
 
 
 def forward_kinematics(
@@ -421,7 +434,9 @@ def forward_kinematics(
         raise KinematicsError(
             f"tol_rad must be > 0 and max_iterations >= 1, got {tol_rad!r}, {max_iterations!r}"
         )
-    rpy = np.zeros(3) if rpy0 is None else _single(geom, rpy0).copy()
+    rpy = [0.0, 0.0, 0.0] if rpy0 is None else _single(geom, rpy0).tolist()
+    Lm_ = Lm.tolist()
+    legs = _legs(geom)
     iterations = 0
     step = math.inf
     while step >= tol_rad:
@@ -431,41 +446,217 @@ def forward_kinematics(
                 f"(last step {step:.3g} rad > {tol_rad:.3g})"
             )
         iterations += 1
-        r, u, L = leg_geometry(geom, _rotation(rpy))
-        U, s, Vt = np.linalg.svd(_cross(r, u) @ _rate_matrix(rpy), full_matrices=False)
-        _check_rank(geom, s, rpy)
-        d = -(Vt.T @ ((U.T @ (L - Lm)) / s))
-        rpy += d
-        step = float(np.max(np.abs(d)))
-        if not np.all(np.abs(rpy) < 0.5 * math.pi - 1e-3):
+        L, J = _lengths_and_jacobian(legs, rpy)
+        d, cond = _least_squares_step(J, [Li - Lmi for Li, Lmi in zip(L, Lm_, strict=True)])
+        if not cond <= geom.cond_max:
+            _check_cond(geom, np.asarray(cond), np.asarray(rpy))
+        rpy = [a - da for a, da in zip(rpy, d, strict=True)]
+        step = max(abs(d[0]), abs(d[1]), abs(d[2]))
+        if not all(abs(a) < 0.5 * math.pi - 1e-3 for a in rpy):
             raise KinematicsError(
                 f"forward kinematics diverged (|angle| reached 90 deg) for L = {Lm} m"
             )
+    out = np.array(rpy)
     try:
-        _in_workspace(geom, rpy)
+        _in_workspace(geom, out)
     except KinematicsError as err:
         raise KinematicsError(f"unreachable leg lengths {Lm} m: {err}") from err
-    L = leg_geometry(geom, _rotation(rpy))[2]
-    residual = float(np.sqrt(np.mean((L - Lm) ** 2)))
+    L = _lengths_and_jacobian(legs, rpy)[0]
+    residual = math.sqrt(sum((Li - Lmi) ** 2 for Li, Lmi in zip(L, Lm_, strict=True)) / N_LEGS)
     if residual_max_m is not None and not residual <= residual_max_m:
         raise KinematicsError(
             f"L_measured: inconsistent leg lengths, RMS residual {residual:.3g} m exceeds "
             f"{residual_max_m:.3g} m"
         )
-    return FkResult(rpy, residual, iterations)
+    return FkResult(out, residual, iterations)
+
+
+# The forward kinematics works on one pose, so its Gauss-Newton steps are scalar Python: a
+# dozen numpy calls on (4, 3) arrays cost more than the arithmetic (~4x, measured in
+# docs/performance.md). `leg_geometry` and `jacobian` are the array forms they are tested
+# against.
+
+
+Leg = tuple[float, float, float, float, float]
+
+
+def _legs(geom: Geometry) -> list[Leg]:
+    """Per leg ``(b_x, b_y, c_x, c_y, c_z)``: the platform joint ``b_i`` in {B} (z = 0) and
+    ``c = B_5 - A_i`` in {A}."""
+    b, a = geom.platform_joints.tolist(), geom.base_joints.tolist()
+    return [(bi[0], bi[1], -ai[0], -ai[1], geom.h - ai[2]) for bi, ai in zip(b, a, strict=True)]
+
+
+def _lengths_and_jacobian(
+    legs: list[Leg], rpy: list[float]
+) -> tuple[list[float], list[tuple[float, float, float]]]:
+    """Leg lengths ``L_i`` and the rows of ``J = J_w E`` at ``rpy`` (one pose, scalar).
+
+    ``r = R b_i``, ``v = r + B_5 - A_i``, ``u = v / L``, the row of ``J_w`` is ``r x u``, and
+    ``E``'s columns are the roll, pitch and yaw axes (`rpy_rate_matrix`).
+    """
+    cr, sr = math.cos(rpy[0]), math.sin(rpy[0])
+    cp, sp = math.cos(rpy[1]), math.sin(rpy[1])
+    cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
+    R00, R01 = cy * cp, cy * sp * sr - sy * cr
+    R10, R11 = sy * cp, sy * sp * sr + cy * cr
+    R20, R21 = -sp, cp * sr
+    e0x, e0y, e0z = cy * cp, sy * cp, -sp  # roll axis; pitch axis (-sy, cy, 0); yaw axis e_z
+    lengths: list[float] = []
+    rows: list[tuple[float, float, float]] = []
+    for bx, by, cx, cy_, cz in legs:
+        rx, ry, rz = R00 * bx + R01 * by, R10 * bx + R11 * by, R20 * bx + R21 * by
+        vx, vy, vz = rx + cx, ry + cy_, rz + cz
+        L = math.sqrt(vx * vx + vy * vy + vz * vz)
+        ux, uy, uz = vx / L, vy / L, vz / L
+        jx, jy, jz = ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
+        lengths.append(L)
+        rows.append((jx * e0x + jy * e0y + jz * e0z, -jx * sy + jy * cy, jz))
+    return lengths, rows
+
+
+def _least_squares_step(
+    J: list[tuple[float, float, float]], r: list[float]
+) -> tuple[tuple[float, float, float], float]:
+    """``d`` minimising ``|J d - r|`` (normal equations, the 3 x 3 inverse in closed form) and
+    ``cond(J)`` (from the Gram matrix's extreme eigenvalues; ``inf`` when singular)."""
+    a00 = a01 = a02 = a11 = a12 = a22 = g0 = g1 = g2 = 0.0
+    for (j0, j1, j2), ri in zip(J, r, strict=True):
+        a00 += j0 * j0
+        a01 += j0 * j1
+        a02 += j0 * j2
+        a11 += j1 * j1
+        a12 += j1 * j2
+        a22 += j2 * j2
+        g0 += j0 * ri
+        g1 += j1 * ri
+        g2 += j2 * ri
+    lo, hi = _sym3_eigenvalue_range(a00, a01, a02, a11, a12, a22)
+    cond = math.sqrt(hi / lo) if lo > 0 else math.inf
+    c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
+    c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not (cond < math.inf and det != 0.0):
+        return (0.0, 0.0, 0.0), math.inf
+    return (
+        (c00 * g0 + c01 * g1 + c02 * g2) / det,
+        (c01 * g0 + c11 * g1 + c12 * g2) / det,
+        (c02 * g0 + c12 * g1 + c22 * g2) / det,
+    ), cond
+
+
+def _sym3_eigenvalue_range(
+    a00: float, a01: float, a02: float, a11: float, a12: float, a22: float
+) -> tuple[float, float]:
+    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix (closed form, Smith 1961)."""
+    q = (a00 + a11 + a22) / 3.0
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = math.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
+    if p == 0.0:
+        return q, q
+    det_b = (
+        b00 * (b11 * b22 - a12 * a12)
+        - a01 * (a01 * b22 - a12 * a02)
+        + a02 * (a01 * a12 - b11 * a02)
+    )
+    half = max(-1.0, min(1.0, det_b / (2.0 * p * p * p)))
+    phi = math.acos(half) / 3.0
+    return q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0), q + 2.0 * p * math.cos(phi)
 
 
 # --- statics ---------------------------------------------------------------------------------
 
 
-def _statics_basis(geom: Geometry, rpy: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """SVD of ``J_w``: ``U`` (4, 4) with ``U[:, 3]`` the internal direction, ``s``, ``Vt``."""
-    a = _single(geom, rpy)
-    U, s, Vt = np.linalg.svd(jacobian_omega(geom, a), full_matrices=True)
-    _check_rank(geom, s, a)
-    if U[:, 3].sum() < 0:
-        U[:, 3] *= -1.0
-    return U, s, Vt
+def _sym3_inverse(G: FloatArray) -> FloatArray:
+    """Inverses of symmetric 3 x 3 matrices (..., 3, 3) by their adjugate (closed form: a stack
+    costs a few array operations, not a LAPACK call per matrix)."""
+    a, b, c = G[..., 0, 0], G[..., 0, 1], G[..., 0, 2]
+    d, e, f = G[..., 1, 1], G[..., 1, 2], G[..., 2, 2]
+    C = np.empty(G.shape)
+    C[..., 0, 0] = d * f - e * e
+    C[..., 0, 1] = C[..., 1, 0] = c * e - b * f
+    C[..., 0, 2] = C[..., 2, 0] = b * e - c * d
+    C[..., 1, 1] = a * f - c * c
+    C[..., 1, 2] = C[..., 2, 1] = b * c - a * e
+    C[..., 2, 2] = a * d - b * b
+    det = a * C[..., 0, 0] + b * C[..., 0, 1] + c * C[..., 0, 2]
+    out: FloatArray = C / det[..., None, None]
+    return out
+
+
+def _det3(r0: FloatArray, r1: FloatArray, r2: FloatArray) -> FloatArray:
+    """``det [r0; r1; r2]`` of rows (..., 3)."""
+    out: FloatArray = (
+        r0[..., 0] * (r1[..., 1] * r2[..., 2] - r1[..., 2] * r2[..., 1])
+        - r0[..., 1] * (r1[..., 0] * r2[..., 2] - r1[..., 2] * r2[..., 0])
+        + r0[..., 2] * (r1[..., 0] * r2[..., 1] - r1[..., 1] * r2[..., 0])
+    )
+    return out
+
+
+def leg_statics(J_w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Pseudo-inverse, internal direction and condition number of ``J_w`` (..., 4, 3).
+
+    ``J_w^+ = (J_w^T J_w)^-1 J_w^T`` (the inverse of the 3 x 3 Gram matrix in closed form),
+    the unit null vector ``n`` of ``J_w^T`` from the cofactors of ``J_w``'s rows
+    (``n_i = (-1)^i det(J_w without row i)``, oriented with ``sum(n) >= 0``), and
+    ``cond(J_w) = sqrt(lambda_max / lambda_min)`` of the Gram matrix (``inf`` when singular).
+    Accurate to ``~cond^2`` rounding units, i.e. 1e-10 at the largest ``cond_max`` that makes
+    sense (1e3); poses are checked against ``cond_max`` before the result is used.
+
+    Returns
+    -------
+    J_pinv : ndarray, shape (..., 3, 4)
+    n : ndarray, shape (..., 4)
+    cond : ndarray, shape (...)
+    """
+    J_T = np.swapaxes(J_w, -1, -2)
+    G = J_T @ J_w
+    lam = np.linalg.eigvalsh(G)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = np.where(lam[..., 0] > 0, np.sqrt(lam[..., -1] / lam[..., 0]), np.inf)
+        J_pinv: FloatArray = _sym3_inverse(G) @ J_T
+    r = [J_w[..., i, :] for i in range(4)]
+    n = np.stack(
+        [
+            _det3(r[1], r[2], r[3]),
+            -_det3(r[0], r[2], r[3]),
+            _det3(r[0], r[1], r[3]),
+            -_det3(r[0], r[1], r[2]),
+        ],
+        axis=-1,
+    )
+    norm = np.sqrt(np.einsum("...i,...i->...", n, n))
+    sign = np.where(n.sum(axis=-1) >= 0, 1.0, -1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n = n * (sign / norm)[..., None]
+    return J_pinv, n, cond
+
+
+def null_vector(rows: Sequence[Sequence[float]]) -> tuple[float, float, float, float]:
+    """`leg_statics`' ``n`` for one pose, in scalars: the unit null vector of ``J_w^T`` from
+    the four rows of ``J_w`` (``n_i = (-1)^i det(J_w without row i)``), ``sum(n) >= 0``."""
+
+    def det(r: Sequence[float], s: Sequence[float], t: Sequence[float]) -> float:
+        return (
+            r[0] * (s[1] * t[2] - s[2] * t[1])
+            - r[1] * (s[0] * t[2] - s[2] * t[0])
+            + r[2] * (s[0] * t[1] - s[1] * t[0])
+        )
+
+    A, B, C, D = rows
+    n = (det(B, C, D), -det(A, C, D), det(A, B, D), -det(A, B, C))
+    norm = math.sqrt(sum(v * v for v in n))
+    k = (1.0 if sum(n) >= 0 else -1.0) / norm
+    return n[0] * k, n[1] * k, n[2] * k, n[3] * k
+
+
+def _statics(geom: Geometry, a: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """`leg_statics` of ``J_w`` at checked poses ``a`` (..., 3): ``J_w^+`` and ``n``."""
+    J_pinv, n, cond = leg_statics(_cross(*leg_geometry(geom, _rotation(a))[:2]))
+    _check_cond(geom, cond, a)
+    return J_pinv, n
 
 
 def internal_direction(geom: Geometry, rpy: npt.ArrayLike) -> FloatArray:
@@ -481,7 +672,7 @@ def internal_direction(geom: Geometry, rpy: npt.ArrayLike) -> FloatArray:
     -------
     ndarray, shape (4,)
     """
-    return _statics_basis(geom, rpy)[0][:, 3].copy()
+    return _statics(geom, _single(geom, rpy))[1]
 
 
 def distribute_torque(
@@ -496,16 +687,16 @@ def distribute_torque(
     Parameters
     ----------
     geom : Geometry
-    rpy : array_like, shape (3,)
-        Orientation, rad.
-    torque : array_like, shape (3,)
-        Torque on the platform about B_5 in {A}, N m.
+    rpy : array_like, shape (..., 3)
+        Orientations, rad.
+    torque : array_like, shape like ``rpy``
+        Torque on the platform about B_5 in {A} at each pose, N m.
     preload : float
         Internal force along ``n``, N (``preload / 2`` per leg near neutral).
 
     Returns
     -------
-    ndarray, shape (4,)
+    ndarray, shape (..., 4)
         Leg forces, N, positive pushing.
 
     Raises
@@ -513,13 +704,17 @@ def distribute_torque(
     KinematicsError
         Bad shapes, a pose outside the workspace or singular.
     """
+    a = _in_workspace(geom, rpy)
     tau = np.asarray(torque, dtype=float)
-    if tau.shape != (3,) or not np.all(np.isfinite(tau)):
-        raise KinematicsError(f"torque: expected 3 finite values in N m, got shape {tau.shape}")
+    if tau.shape != a.shape or not np.all(np.isfinite(tau)):
+        raise KinematicsError(
+            f"torque: expected finite values in N m of shape {a.shape} (one 3-vector per pose), "
+            f"got shape {tau.shape}"
+        )
     if not math.isfinite(preload):
         raise KinematicsError(f"preload: must be finite, got {preload!r}")
-    U, s, Vt = _statics_basis(geom, rpy)
-    out: FloatArray = U[:, :3] @ ((Vt @ tau) / s) + preload * U[:, 3]
+    J_pinv, n = _statics(geom, a)
+    out: FloatArray = (tau[..., None, :] @ J_pinv)[..., 0, :] + preload * n
     return out
 
 

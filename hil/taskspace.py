@@ -26,6 +26,7 @@ scenarios and the inverse-dynamics load model") has the derivation.
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Final
 
@@ -58,6 +59,20 @@ FD_STEP_S: Final = 1.0e-3
 
 AXES: Final = ("roll", "pitch", "yaw")
 
+TRACKER_TOL_RAD: Final = 1.0e-8
+"""`OrientationTracker`'s Gauss-Newton tolerance, rad. The steps converge quadratically, so the
+last step below 1e-8 rad leaves an error far below it: 2 steps a tick instead of 3 at the
+default 1e-10, and the 12 s tilt run's orientation errors agree to 1e-13 deg (measured)."""
+
+MOTION_CHUNK: Final = 25
+"""Ticks of the reference motion `TaskLaw` computes in one call (50 ms at 500 Hz)."""
+
+MOTION_STAGES: Final = 4
+"""Parts of `LegTargets.motion_stages` (3 pauses)."""
+
+_FD_OFFSETS: Final = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
+"""Steps of `FD_STEP_S` at which `LegTargets.motions` evaluates the strokes."""
+
 
 @dataclass(frozen=True, kw_only=True)
 class AxisSine:
@@ -83,10 +98,11 @@ class AxisSine:
         """``2 pi f``, rad/s."""
         return 2.0 * math.pi * self.frequency_hz
 
-    def derivatives(self, t_s: float) -> tuple[float, float, float]:
-        """Angle (rad), rate (rad/s) and acceleration (rad/s^2) at ``t_s``."""
+    def derivatives(self, t_s: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Angle (rad), rate (rad/s) and acceleration (rad/s^2) at ``t_s`` (s, any shape)."""
         w, a = self.omega_rad_s, self.amplitude_rad
-        s, c = math.sin(w * t_s + self.phase_rad), math.cos(w * t_s + self.phase_rad)
+        phase = w * np.asarray(t_s, dtype=float) + self.phase_rad
+        s, c = np.sin(phase), np.cos(phase)
         return a * s + self.offset_rad, a * w * c, -a * w * w * s
 
 
@@ -117,24 +133,31 @@ class JerkLimitedStep:
         """``T = (32 |A| / j)^(1/3)``, s."""
         return float((32.0 * abs(self.amplitude_rad) / self.jerk_rad_s3) ** (1.0 / 3.0))
 
-    def derivatives(self, t_s: float) -> tuple[float, float, float]:
-        """Angle (rad), rate (rad/s) and acceleration (rad/s^2) added at ``t_s``."""
+    def derivatives(self, t_s: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Angle (rad), rate (rad/s) and acceleration (rad/s^2) added at ``t_s`` (s, any shape)."""
+        t = np.asarray(t_s, dtype=float)
         T = self.duration_s
-        if t_s <= self.start_s or T == 0.0:
-            return 0.0, 0.0, 0.0
-        u = (t_s - self.start_s) / T
-        if u >= 1.0:
-            return self.amplitude_rad, 0.0, 0.0
-        if u < 0.25:
-            x, v, a = u**3 / 6.0, u * u / 2.0, u
-        elif u < 0.75:
-            s = u - 0.25
-            x, v, a = 1 / 384 + s / 32 + s * s / 8 - s**3 / 6, 1 / 32 + s / 4 - s * s / 2, 0.25 - s
-        else:
-            s = u - 0.75
-            x, v, a = 11 / 384 + s / 32 - s * s / 8 + s**3 / 6, 1 / 32 - s / 4 + s * s / 2, s - 0.25
+        if T == 0.0:
+            return np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)
+        u = np.clip((t - self.start_s) / T, 0.0, 1.0)  # 0 before the start, 1 after the end
+        first, last, done = u < 0.25, u >= 0.75, u >= 1.0
+        s = np.where(first, u, np.where(last, u - 0.75, u - 0.25))
+        s2, s3 = s * s, s * s * s
+        x = np.where(
+            first,
+            s3 / 6.0,
+            np.where(last, 11 / 384 + s / 32 - s2 / 8 + s3 / 6, 1 / 384 + s / 32 + s2 / 8 - s3 / 6),
+        )
+        v = np.where(
+            first, s2 / 2.0, np.where(last, 1 / 32 - s / 4 + s2 / 2, 1 / 32 + s / 4 - s2 / 2)
+        )
+        a = np.where(first, s, np.where(last, s - 0.25, 0.25 - s))
         k = 32.0 * self.amplitude_rad
-        return k * x, k * v / T, k * a / (T * T)
+        return (
+            np.where(done, self.amplitude_rad, k * x),
+            np.where(done, 0.0, k * v / T),
+            np.where(done, 0.0, k * a / (T * T)),
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -148,13 +171,19 @@ class OrientationReference:
         if len(self.sines) != 3:
             raise ConfigError(f"sines: expected one per axis (3), got {len(self.sines)}")
 
-    def evaluate(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``rpy`` (rad), ``d(rpy)/dt`` (rad/s), ``d2(rpy)/dt2`` (rad/s^2), each shape (3,)."""
-        out = np.zeros((3, 3))
+    def evaluate(self, t_s: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``rpy`` (rad), ``d(rpy)/dt`` (rad/s), ``d2(rpy)/dt2`` (rad/s^2) at ``t_s``.
+
+        ``t_s`` is a time (each result shape (3,)) or an array of times (shape ``(*t.shape,
+        3)``).
+        """
+        t = np.asarray(t_s, dtype=float)
+        out = np.zeros((3, *t.shape, 3))
         for k, s in enumerate(self.sines):
-            out[:, k] = s.derivatives(t_s)
+            if s.amplitude_rad or s.offset_rad:
+                out[..., k] = s.derivatives(t)
         for st in self.steps:
-            out[:, st.axis] += st.derivatives(t_s)
+            out[..., st.axis] += st.derivatives(t)
         return out[0], out[1], out[2]
 
     def frequencies_rad_s(self) -> tuple[float, ...]:
@@ -200,30 +229,55 @@ def tilt_task() -> TaskSpace:
 def inverse_dynamics(
     geom: Geometry,
     platform: PlatformParams,
-    rpy: FloatArray,
-    rpy_dot: FloatArray,
-    rpy_ddot: FloatArray,
+    rpy: npt.ArrayLike,
+    rpy_dot: npt.ArrayLike,
+    rpy_ddot: npt.ArrayLike,
     preload_n: float = 0.0,
 ) -> FloatArray:
-    """Leg forces (N, pushing, shape (4,)) that move the platform along the given motion.
+    """Leg forces (N, pushing, shape (..., 4)) that move the platform along the given motion.
 
     ``J_w^T F = I_w alpha + omega x (I_w omega) - tau_g`` (Euler about B_5, see
-    `plant_emulator.platform`), solved by `hil.kinematics.distribute_torque` with
-    ``preload_n`` along the internal direction.
+    `plant_emulator.platform`; the right-hand side is `required_torque`), solved by
+    `hil.kinematics.distribute_torque` with ``preload_n`` along the internal direction. The
+    arguments are shape (3,) for one pose or (..., 3) for several.
     """
-    E = rpy_rate_matrix(rpy)
-    _, p, y = rpy
-    pd, yd = rpy_dot[1], rpy_dot[2]
-    cp, sp, cy, sy = math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    dE = np.zeros((3, 3))
-    dE[:, 0] = (-sy * cp * yd - cy * sp * pd, cy * cp * yd - sy * sp * pd, -cp * pd)
-    dE[:, 1] = (-cy * yd, -sy * yd, 0.0)
-    w = E @ rpy_dot
-    alpha = E @ rpy_ddot + dE @ rpy_dot
-    R = rotation_matrix(rpy)
+    a = np.asarray(rpy, dtype=float)
+    return distribute_torque(geom, a, required_torque(platform, a, rpy_dot, rpy_ddot), preload_n)
+
+
+def required_torque(
+    platform: PlatformParams, rpy: npt.ArrayLike, rpy_dot: npt.ArrayLike, rpy_ddot: npt.ArrayLike
+) -> FloatArray:
+    """``I_w alpha + omega x (I_w omega) - tau_g`` about B_5 in {A}, N m, shape (..., 3).
+
+    ``omega = E(rpy) d(rpy)/dt``, ``alpha = E d2(rpy)/dt2 + dE/dt d(rpy)/dt``: the torque the
+    legs must produce for the platform to follow the motion (Euler's equation of
+    `plant_emulator.platform`).
+    """
+    a = np.asarray(rpy, dtype=float)
+    rd, rdd = np.asarray(rpy_dot, dtype=float), np.asarray(rpy_ddot, dtype=float)
+    E = rpy_rate_matrix(a)
+    p, y = a[..., 1], a[..., 2]
+    pd, yd = rd[..., 1], rd[..., 2]
+    cp, sp, cy, sy = np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    dE = np.zeros((*a.shape, 3))
+    dE[..., 0, 0] = -sy * cp * yd - cy * sp * pd
+    dE[..., 1, 0] = cy * cp * yd - sy * sp * pd
+    dE[..., 2, 0] = -cp * pd
+    dE[..., 0, 1] = -cy * yd
+    dE[..., 1, 1] = -sy * yd
+    w = _apply(E, rd)
+    alpha = _apply(E, rdd) + _apply(dE, rd)
+    R = rotation_matrix(a)
     Iw = inertia_world(platform, R)
-    tau = Iw @ alpha + np.cross(w, Iw @ w) - gravity_torque(platform, R)
-    return distribute_torque(geom, rpy, tau, preload_n)
+    tau: FloatArray = _apply(Iw, alpha) + np.cross(w, _apply(Iw, w)) - gravity_torque(platform, R)
+    return tau
+
+
+def _apply(M: FloatArray, v: FloatArray) -> FloatArray:
+    """``M v`` over stacks: (..., i, j) times (..., j)."""
+    out: FloatArray = (M @ v[..., None])[..., 0]
+    return out
 
 
 class LegTargets:
@@ -267,20 +321,52 @@ class LegTargets:
 
         Strokes and their derivatives up to the jerk (central differences of step
         `FD_STEP_S`), the inverse-dynamics forces and their rate, and the leg-space inertia
-        and internal direction at the reference pose.
+        and internal direction at the reference pose: row 0 of `motions` at ``[tau_s]``.
         """
-        h = FD_STEP_S
-        ym2, ym1, y0, yp1, yp2 = (self.strokes(tau_s + k * h) for k in (-2.0, -1.0, 0.0, 1.0, 2.0))
-        rpy = self.task.reference.evaluate(tau_s)[0]
-        I_w = inertia_world(self.task.platform, rotation_matrix(rpy))
-        M_inv, M_leg, n = leg_space_inertia(jacobian_omega(self.geom, rpy), I_w)
+        return self.motions(np.array([tau_s])).at(0)
+
+    def motions(self, tau_s: npt.ArrayLike) -> LegMotion:
+        """`motion` at each of the times ``tau_s`` (shape (N,)): a table, each field with a
+        leading axis of N (take a row with `LegMotion.at`).
+
+        The differences are taken at ``tau + k h`` for each ``tau`` (``k`` in -2..2), so a row
+        depends on its time only, not on the other times in the call.
+        """
+        stages = self.motion_stages(tau_s)
+        while True:
+            try:
+                next(stages)
+            except StopIteration as done:
+                table: LegMotion = done.value
+                return table
+
+    def motion_stages(self, tau_s: npt.ArrayLike) -> Generator[None, None, LegMotion]:
+        """`motions` in `MOTION_STAGES` parts: a generator that pauses between them and
+        returns the table; `TaskLaw` runs one part a tick."""
+        t = np.asarray(tau_s, dtype=float)
+        if t.ndim != 1:
+            raise ConfigError(f"motions: expected a 1-d array of times, got shape {t.shape}")
+        h, task, geom = FD_STEP_S, self.task, self.geom
+        rpy, rd, rdd = task.reference.evaluate(t[:, None] + _FD_OFFSETS * h)  # (N, 5, 3)
+        y = leg_strokes(geom, rpy)  # (N, 5, 4)
+        yield
+        mid = slice(1, 4)  # tau - h, tau, tau + h
+        pose = rpy[:, mid]
+        torque = required_torque(task.platform, pose, rd[:, mid], rdd[:, mid])
+        yield
+        F = distribute_torque(geom, pose, torque, task.preload_n)
+        yield
+        pose = rpy[:, 2]
+        I_w = inertia_world(task.platform, rotation_matrix(pose))
+        M_inv, M_leg, n = leg_space_inertia(jacobian_omega(geom, pose), I_w)
+        ym2, ym1, y0, yp1, yp2 = (y[:, k] for k in range(5))
         return LegMotion(
             y=y0,
             yd=(yp1 - ym1) / (2.0 * h),
             ydd=(yp1 - 2.0 * y0 + ym1) / (h * h),
             yddd=(yp2 - 2.0 * yp1 + 2.0 * ym1 - ym2) / (2.0 * h**3),
-            F=self._forces(tau_s),
-            dF=(self._forces(tau_s + h) - self._forces(tau_s - h)) / (2.0 * h),
+            F=F[:, 1],
+            dF=(F[:, 2] - F[:, 0]) / (2.0 * h),
             M_inv=M_inv,
             M_leg=M_leg,
             n=n,
@@ -290,9 +376,9 @@ class LegTargets:
 class OrientationTracker:
     """Orientation tracking from the measured legs: FK vs the reference, degrees.
 
-    ``add`` solves the forward kinematics of the measured strokes (warm-started) and keeps the
-    max and RMS of ``|rpy_ref - rpy_fk|`` per axis after ``settle_s``, and the largest FK
-    residual (the sensors' consistency).
+    ``add`` solves the forward kinematics of the measured strokes (warm-started from the last
+    solution, to `TRACKER_TOL_RAD`) and keeps the max and RMS of ``|rpy_ref - rpy_fk|`` per
+    axis after ``settle_s``, and the largest FK residual (the sensors' consistency).
     """
 
     def __init__(self, task: TaskSpace, geom: Geometry) -> None:
@@ -308,7 +394,9 @@ class OrientationTracker:
         """One sample: returns ``(rpy_ref, rpy_fk)`` in degrees, or None if FK failed."""
         rpy_ref = self.task.reference.evaluate(tau_s)[0]
         try:
-            fk = forward_kinematics(self.geom, y_m + self.geom.neutral_lengths, self._rpy)
+            fk = forward_kinematics(
+                self.geom, y_m + self.geom.neutral_lengths, self._rpy, tol_rad=TRACKER_TOL_RAD
+            )
         except KinematicsError:
             self.fk_failures += 1
             self._rpy = np.zeros(3)
@@ -360,6 +448,16 @@ def command_lead_s(rig: RigParams, params: ControllerParams) -> float:
 class TaskLaw:
     """The controller node's law for a task-space scenario (`controller.redundancy`).
 
+    The reference motion is a function of the scenario time alone, and the node's ticks fall
+    on ``tau = k Ts``: it is computed `MOTION_CHUNK` ticks at a time (`LegTargets.motions`,
+    whose cost is mostly per call, not per time) and each tick takes its row. While a tick
+    uses chunk ``c``, it also runs one of the `MOTION_STAGES` parts of chunk ``c + 1``
+    (`LegTargets.motion_stages`), so no tick pays for a whole chunk. Chunk ``c`` always
+    holds ticks ``c * MOTION_CHUNK ..`` and a row depends on its time only, so a run and its
+    replay see the same rows whatever the order; a jump (a replay from mid-run) computes its
+    chunk at once, and a time off the ticks is computed alone (`LegTargets.motion`, the same
+    function). Chunk 0 is computed here, before the loop starts.
+
     Parameters
     ----------
     task : TaskSpace
@@ -375,6 +473,56 @@ class TaskLaw:
     ) -> None:
         self.task, self.params, self.lead_s = task, params, lead_s
         self.targets = LegTargets(task, geom, params.model.M_a)
+        self.period_ns = round(params.gains.Ts * 1e9)
+        self.chunks_computed = 0
+        self.chunks_at_once = 0
+        self._chunk_index, self._chunk_tau, self._chunk = self._whole_chunk(0)
+        self._next_index = -1
+        self._next: Generator[None, None, LegMotion] | None = None
+        self._next_tau: list[float] = []
+        self._next_table: LegMotion | None = None
+
+    def _ticks(self, c: int) -> FloatArray:
+        ticks = np.arange(c * MOTION_CHUNK, (c + 1) * MOTION_CHUNK, dtype=np.int64)
+        tau: FloatArray = ticks * self.period_ns / 1e9  # as the node computes tau: ns / 1e9
+        return tau
+
+    def _whole_chunk(self, c: int) -> tuple[int, list[float], LegMotion]:
+        tau = self._ticks(c)
+        self.chunks_computed += 1
+        self.chunks_at_once += 1
+        return c, tau.tolist(), self.targets.motions(tau)
+
+    def _advance_next(self) -> None:
+        """One part of the chunk after the current one (started when there is none)."""
+        c = self._chunk_index + 1
+        if self._next_index != c:
+            tau = self._ticks(c)
+            self._next_index, self._next_tau = c, tau.tolist()
+            self._next, self._next_table = self.targets.motion_stages(tau), None
+            return
+        if self._next is None:
+            return
+        try:
+            next(self._next)
+        except StopIteration as done:
+            self._next, self._next_table = None, done.value
+            self.chunks_computed += 1
+
+    def reference(self, tau_s: float) -> LegMotion:
+        """The reference motion at ``tau_s`` (the row of its tick, see the class docstring)."""
+        k = round(tau_s * 1e9 / self.period_ns)
+        if k * self.period_ns / 1e9 != tau_s:
+            return self.targets.motion(tau_s)
+        c, i = divmod(k, MOTION_CHUNK)
+        if c != self._chunk_index:
+            if c == self._next_index and self._next_table is not None:
+                self._chunk_index, self._chunk_tau = c, self._next_tau
+                self._chunk, self._next_table = self._next_table, None
+            else:  # a jump (or the next chunk not ready): compute it now
+                self._chunk_index, self._chunk_tau, self._chunk = self._whole_chunk(c)
+        self._advance_next()
+        return self._chunk.at(i)
 
     def step(
         self,
@@ -387,7 +535,7 @@ class TaskLaw:
     ) -> tuple[ControllerState, FloatArray, Internals, FloatArray]:
         """One tick at scenario time ``tau_s``: new state, spool command (m), internals and
         the leg references ``y_ref`` (m)."""
-        ref = self.targets.motion(tau_s)
+        ref = self.reference(tau_s)
         new, u, internals = redundancy.step(
             self.params,
             state,

@@ -35,6 +35,7 @@ from hil.kinematics import (
     jacobian_omega,
     leg_geometry,
     leg_strokes,
+    null_vector,
     rotation_matrix,
 )
 from plant_emulator.hydraulics import (
@@ -134,10 +135,16 @@ def gravity_torque(p: PlatformParams, R: FloatArray) -> FloatArray:
     """Gravity torque about B_5 in {A}, N m: ``(R c) x (0, 0, -m g)``, ``c = (0, 0, d)``.
 
     With the centre of mass above B_5 (``d > 0``) it tips the platform further (``roll > 0``
-    gives ``tau_x > 0``): the legs must hold it.
+    gives ``tau_x > 0``): the legs must hold it. ``R`` may be a stack (..., 3, 3): the result is
+    (..., 3).
     """
     w = p.mass_kg * p.gravity_mps2 * p.com_height_m
-    return np.array([-w * R[1, 2], w * R[0, 2], 0.0])
+    if R.ndim == 2:
+        return np.array([-w * R[1, 2], w * R[0, 2], 0.0])
+    out = np.zeros(R.shape[:-1])
+    out[..., 0] = -w * R[..., 1, 2]
+    out[..., 1] = w * R[..., 0, 2]
+    return out
 
 
 def potential_energy(p: PlatformParams, R: FloatArray) -> float:
@@ -146,8 +153,9 @@ def potential_energy(p: PlatformParams, R: FloatArray) -> float:
 
 
 def inertia_world(p: PlatformParams, R: FloatArray) -> FloatArray:
-    """Inertia about B_5 in {A}, ``R diag(I_B5) R^T``, kg m^2, shape (3, 3)."""
-    out: FloatArray = (R * p.inertia_b5) @ R.T
+    """Inertia about B_5 in {A}, ``R diag(I_B5) R^T``, kg m^2, shape (3, 3) (or (..., 3, 3)
+    for a stack of rotations)."""
+    out: FloatArray = (R * p.inertia_b5) @ np.swapaxes(R, -1, -2)
     return out
 
 
@@ -572,9 +580,8 @@ class CoupledPlant:
         ``n . F`` with ``n`` the unit null vector of ``J_w^T``, ``sum(n) > 0``; computed at the
         current pose without the workspace check.
         """
-        U = np.linalg.svd(self.jacobian_omega(), full_matrices=True)[0]
-        n = U[:, 3] if U[:, 3].sum() >= 0 else -U[:, 3]
-        return float(n @ self.leg_forces())
+        n = null_vector([leg[2:] for leg in self._legs(self.q.tolist())[1]])
+        return float(sum(ni * Fi for ni, Fi in zip(n, self.leg_forces().tolist(), strict=True)))
 
     def measurements(self) -> dict[str, FloatArray]:
         """What the leg sensors see, as copies (the keys of `integrator.Plant.measurements`).

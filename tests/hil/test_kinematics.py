@@ -21,8 +21,10 @@ from hil.kinematics import (
     jacobian,
     jacobian_omega,
     leg_geometry,
+    leg_statics,
     leg_strokes,
     leg_unit_vectors,
+    null_vector,
     rotation_matrix,
     rpy_rate_matrix,
 )
@@ -263,6 +265,41 @@ def test_preload_lies_in_the_null_space() -> None:
         assert internal_force(GEOM, rpy, F) == pytest.approx(4000.0)
 
 
+def test_statics_of_a_stack_of_poses_are_those_of_each_pose() -> None:
+    poses = _random_poses(7).reshape(7, 3)
+    tau = RNG.normal(size=(7, 3)) * [3e3, 3e3, 3e2]
+    F = distribute_torque(GEOM, poses, tau, preload=300.0)
+    assert F.shape == (7, 4)
+    for k in range(7):
+        np.testing.assert_allclose(F[k], distribute_torque(GEOM, poses[k], tau[k], 300.0))
+    # the closed-form pseudo-inverse, null vector and condition number against the SVD
+    J = jacobian_omega(GEOM, poses)
+    J_pinv, n, cond = leg_statics(J)
+    for k in range(7):
+        np.testing.assert_allclose(J_pinv[k], np.linalg.pinv(J[k]), rtol=1e-10, atol=1e-12)
+        U, s, _ = np.linalg.svd(J[k])
+        np.testing.assert_allclose(n[k], U[:, 3] * np.sign(U[:, 3].sum()), atol=1e-12)
+        assert cond[k] == pytest.approx(s[0] / s[-1], rel=1e-9)
+        np.testing.assert_allclose(null_vector(J[k].tolist()), n[k], atol=1e-12)
+    assert leg_statics(np.zeros((4, 3)))[2] == math.inf
+
+
+def test_forward_kinematics_steps_are_the_array_forms_in_scalars() -> None:
+    """FK's scalar lengths and Jacobian rows (one pose) equal `inverse_kinematics` and
+    `jacobian`, and its step is the SVD least-squares step."""
+    from hil.kinematics import _least_squares_step, _legs, _lengths_and_jacobian
+
+    for rpy in _random_poses(5):
+        L, J = _lengths_and_jacobian(_legs(GEOM), rpy.tolist())
+        np.testing.assert_allclose(L, inverse_kinematics(GEOM, rpy), rtol=1e-15, atol=0)
+        np.testing.assert_allclose(J, jacobian(GEOM, rpy), rtol=1e-13, atol=1e-15)
+        r = RNG.normal(size=4) * 1e-3
+        d, cond = _least_squares_step(J, r.tolist())
+        np.testing.assert_allclose(d, np.linalg.lstsq(np.array(J), r, rcond=None)[0], rtol=1e-10)
+        s = np.linalg.svd(np.array(J), compute_uv=False)
+        assert cond == pytest.approx(s[0] / s[-1], rel=1e-9)
+
+
 def test_singular_pose_is_rejected() -> None:
     """Equal rectangles: at neutral all legs are parallel to z, no leg resists a yaw."""
     square = dataclasses.replace(GEOM, l1=GEOM.l3, l2=GEOM.l4)
@@ -308,7 +345,7 @@ def test_bad_statics_inputs() -> None:
         distribute_torque(GEOM, np.zeros(3), np.zeros(3), preload=math.nan)
     with pytest.raises(KinematicsError, match="F: expected 4"):
         internal_force(GEOM, np.zeros(3), [1.0, 2.0, 3.0])
-    with pytest.raises(KinematicsError, match=r"one pose"):
+    with pytest.raises(KinematicsError, match=r"torque: .*shape \(2, 3\)"):
         distribute_torque(GEOM, np.zeros((2, 3)), np.zeros(3))
 
 
