@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controller.redundancy import LegMotion
 from hil.config import load_rig
 from hil.errors import ConfigError
 from hil.kinematics import Geometry, internal_force, leg_strokes
@@ -17,10 +18,12 @@ from hil.runtime.recorder import MemoryRecorder
 from hil.scenario import load_scenario
 from hil.session import _virtual, design, open_node_buses
 from hil.taskspace import (
+    MOTION_CHUNK,
     AxisSine,
     JerkLimitedStep,
     LegTargets,
     OrientationReference,
+    TaskLaw,
     TaskSpace,
     inverse_dynamics,
     tilt_task,
@@ -38,6 +41,10 @@ def test_jerk_limited_step_reaches_its_amplitude_with_bounded_jerk() -> None:
     t = np.linspace(0.0, 1.0 + 1.2 * T, 4001)
     x, v, a = (np.array(col) for col in zip(*(st.derivatives(float(s)) for s in t), strict=True))
     assert x[-1] == pytest.approx(0.03) and v[-1] == 0.0 and a[-1] == 0.0
+    assert x[0] == v[0] == a[0] == 0.0  # before the start
+    # an array of times gives the same as each time alone
+    for col, arr in zip((x, v, a), st.derivatives(t), strict=True):
+        np.testing.assert_array_equal(col, arr)
     dt = t[1] - t[0]
     # continuous position, velocity and acceleration; jerk within the limit
     assert np.max(np.abs(np.diff(x))) < 1e-4
@@ -141,3 +148,47 @@ def test_leg_motion_derivatives_and_task_design() -> None:
     # a task scenario takes the naive gains whatever the config's design says
     params = design(NodeConfig(), RIG, load_scenario("tilt"))
     assert params.gains.method == "naive" and not params.predict
+
+
+def _task_law() -> TaskLaw:
+    scenario = load_scenario("tilt")
+    params = design(NodeConfig(), RIG, scenario)
+    assert scenario.task is not None
+    return TaskLaw(scenario.task, GEOM, params, lead_s=0.005)
+
+
+def _same(a: LegMotion, b: LegMotion) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in LegMotion.__dataclass_fields__)
+
+
+def test_task_law_reference_rows_depend_on_the_tick_only() -> None:
+    """In order (the next chunk computed a part a tick), by jumps (a chunk at once) or as a
+    single time, a tick's reference is the same; off the ticks it is computed alone."""
+    law_, jumps = _task_law(), _task_law()
+    period = law_.period_ns
+    n = 3 * MOTION_CHUNK + 7
+    rows = [law_.reference(k * period / 1e9) for k in range(n)]
+    assert law_.chunks_at_once == 1  # chunk 0, before the loop: the rest came a part a tick
+    assert law_.chunks_computed == 5  # chunks 0-3 used, 4 begun
+    for k in (n - 1, 5, 2 * MOTION_CHUNK, MOTION_CHUNK - 1):
+        assert _same(jumps.reference(k * period / 1e9), rows[k])
+    assert jumps.chunks_at_once > 1
+    for k in (0, MOTION_CHUNK + 3, n - 1):
+        single = law_.targets.motion(k * period / 1e9)
+        for f in ("y", "F", "M_inv", "M_leg", "n"):
+            np.testing.assert_allclose(getattr(single, f), getattr(rows[k], f), rtol=1e-12)
+    off = 0.0123456
+    assert _same(law_.reference(off), law_.targets.motion(off))
+
+
+def test_motion_table_rows_are_the_motions_at_their_times() -> None:
+    tg = LegTargets(tilt_task(), GEOM, RIG.cylinder.M_a)
+    tau = np.array([0.0, 1.5, 3.0, 7.25])
+    table = tg.motions(tau)
+    assert table.y.shape == (4, 4) and table.M_leg.shape == (4, 4, 4)
+    for i, t in enumerate(tau):
+        one = tg.motion(float(t))
+        np.testing.assert_allclose(table.at(i).F, one.F, rtol=1e-12)
+        np.testing.assert_allclose(table.at(i).yd, one.yd, rtol=1e-9)
+    with pytest.raises(ConfigError, match="1-d"):
+        tg.motions(np.zeros((2, 2)))
