@@ -54,9 +54,12 @@ from numpy.typing import NDArray
 from controller.law import ControllerParams, ControllerState, Internals, servo_update
 from controller.linearization import coordinates, solve_input
 from hil.errors import DesignError
-from hil.kinematics import leg_statics
+from hil.kinematics import condition_numbers, leg_statics
 
 FloatArray = NDArray[np.float64]
+
+SINGULAR_COND: Final = 1e9
+"""`leg_space_inertia` calls ``J_w`` singular from this condition number on."""
 
 INTERNAL_FORCE_RATE: Final = 10.0
 """Default ``k_n``: rate of the internal-force loop, 1/s (its time constant 0.1 s)."""
@@ -145,11 +148,13 @@ def leg_space_inertia(
             f"leg_space_inertia: expected J_w (..., 4, 3), I_w (..., 3, 3) over the same poses, "
             f"got {J_w.shape}, {I_w.shape}"
         )
-    J_pinv, n, cond = leg_statics(J_w)
-    singular = ~(cond < 1e9)
-    if np.any(singular):
-        first = cond[tuple(np.argwhere(singular)[0])] if singular.ndim else cond
-        raise DesignError(f"leg_space_inertia: J_w is singular (condition number {first:.3g})")
+    J_pinv, n, bound = leg_statics(J_w)
+    if not np.all(bound < SINGULAR_COND):
+        cond = condition_numbers(J_w)
+        singular = ~(cond < SINGULAR_COND)
+        if np.any(singular):
+            first = cond[tuple(np.argwhere(singular)[0])] if singular.ndim else cond
+            raise DesignError(f"leg_space_inertia: J_w is singular (condition number {first:.3g})")
     J_T = np.swapaxes(J_w, -1, -2)
     M_inv = J_w @ np.linalg.solve(I_w, J_T)
     M_leg = np.swapaxes(J_pinv, -1, -2) @ I_w @ J_pinv

@@ -376,8 +376,7 @@ def jacobian(geom: Geometry, rpy: npt.ArrayLike) -> FloatArray:
 
 def condition_number(geom: Geometry, rpy: npt.ArrayLike) -> float:
     """Condition number of ``J_w`` at one pose (``inf`` if rank-deficient)."""
-    s = np.linalg.svd(jacobian_omega(geom, _single(geom, rpy)), compute_uv=False)
-    return float(_cond_of_singular_values(np.asarray(s, dtype=float)))
+    return float(condition_numbers(jacobian_omega(geom, _single(geom, rpy))))
 
 
 def forward_kinematics(
@@ -428,14 +427,14 @@ def forward_kinematics(
     Lm = np.asarray(L_measured, dtype=float)
     if Lm.shape != (N_LEGS,):
         raise KinematicsError(f"L_measured: expected shape ({N_LEGS},), got {Lm.shape}")
-    if not np.all(np.isfinite(Lm) & (Lm > 0)):
+    Lm_ = Lm.tolist()
+    if not all(math.isfinite(v) and v > 0 for v in Lm_):
         raise KinematicsError(f"L_measured: leg lengths must be finite and > 0 m, got {Lm}")
     if not (math.isfinite(tol_rad) and tol_rad > 0) or max_iterations < 1:
         raise KinematicsError(
             f"tol_rad must be > 0 and max_iterations >= 1, got {tol_rad!r}, {max_iterations!r}"
         )
-    rpy = [0.0, 0.0, 0.0] if rpy0 is None else _single(geom, rpy0).tolist()
-    Lm_ = Lm.tolist()
+    rpy = [0.0, 0.0, 0.0] if rpy0 is None else _pose_list(geom, rpy0)
     legs = _legs(geom)
     iterations = 0
     step = math.inf
@@ -457,10 +456,11 @@ def forward_kinematics(
                 f"forward kinematics diverged (|angle| reached 90 deg) for L = {Lm} m"
             )
     out = np.array(rpy)
-    try:
-        _in_workspace(geom, out)
-    except KinematicsError as err:
-        raise KinematicsError(f"unreachable leg lengths {Lm} m: {err}") from err
+    if not _inside(geom, rpy):
+        try:
+            _in_workspace(geom, out)
+        except KinematicsError as err:
+            raise KinematicsError(f"unreachable leg lengths {Lm} m: {err}") from err
     L = _lengths_and_jacobian(legs, rpy)[0]
     residual = math.sqrt(sum((Li - Lmi) ** 2 for Li, Lmi in zip(L, Lm_, strict=True)) / N_LEGS)
     if residual_max_m is not None and not residual <= residual_max_m:
@@ -475,6 +475,24 @@ def forward_kinematics(
 # dozen numpy calls on (4, 3) arrays cost more than the arithmetic (~4x, measured in
 # docs/performance.md). `leg_geometry` and `jacobian` are the array forms they are tested
 # against.
+
+
+def _inside(geom: Geometry, rpy: list[float]) -> bool:
+    """`_in_workspace` for one pose as a list, in scalars (True: it would pass)."""
+    return all(
+        math.isfinite(a) and abs(a) <= lim * (1.0 + 1e-12)
+        for a, lim in zip(rpy, geom.rpy_limit_rad, strict=True)
+    )
+
+
+def _pose_list(geom: Geometry, rpy: npt.ArrayLike) -> list[float]:
+    """One checked pose as a list (`_single`, its messages, when the scalar check fails)."""
+    if isinstance(rpy, np.ndarray) and rpy.shape == (3,):
+        out: list[float] = rpy.astype(float).tolist()
+        if _inside(geom, out):
+            return out
+    pose: list[float] = _single(geom, rpy).tolist()
+    return pose
 
 
 Leg = tuple[float, float, float, float, float]
@@ -568,9 +586,9 @@ def _sym3_eigenvalue_range(
 # --- statics ---------------------------------------------------------------------------------
 
 
-def _sym3_inverse(G: FloatArray) -> FloatArray:
-    """Inverses of symmetric 3 x 3 matrices (..., 3, 3) by their adjugate (closed form: a stack
-    costs a few array operations, not a LAPACK call per matrix)."""
+def _sym3_inverse(G: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Inverses and determinants of symmetric 3 x 3 matrices (..., 3, 3), by the adjugate
+    (closed form: a stack costs a few array operations, not a LAPACK call per matrix)."""
     a, b, c = G[..., 0, 0], G[..., 0, 1], G[..., 0, 2]
     d, e, f = G[..., 1, 1], G[..., 1, 2], G[..., 2, 2]
     C = np.empty(G.shape)
@@ -582,26 +600,24 @@ def _sym3_inverse(G: FloatArray) -> FloatArray:
     C[..., 2, 2] = a * d - b * b
     det = a * C[..., 0, 0] + b * C[..., 0, 1] + c * C[..., 0, 2]
     out: FloatArray = C / det[..., None, None]
-    return out
+    return out, det
 
 
-def _det3(r0: FloatArray, r1: FloatArray, r2: FloatArray) -> FloatArray:
-    """``det [r0; r1; r2]`` of rows (..., 3)."""
-    out: FloatArray = (
-        r0[..., 0] * (r1[..., 1] * r2[..., 2] - r1[..., 2] * r2[..., 1])
-        - r0[..., 1] * (r1[..., 0] * r2[..., 2] - r1[..., 2] * r2[..., 0])
-        + r0[..., 2] * (r1[..., 0] * r2[..., 1] - r1[..., 1] * r2[..., 0])
-    )
-    return out
+_MINOR_ROWS: Final = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+_COFACTOR_SIGNS: Final = np.array([1.0, -1.0, 1.0, -1.0])
 
 
 def leg_statics(J_w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Pseudo-inverse, internal direction and condition number of ``J_w`` (..., 4, 3).
+    """Pseudo-inverse, internal direction and a bound of the condition number of ``J_w``.
 
-    ``J_w^+ = (J_w^T J_w)^-1 J_w^T`` (the inverse of the 3 x 3 Gram matrix in closed form),
-    the unit null vector ``n`` of ``J_w^T`` from the cofactors of ``J_w``'s rows
-    (``n_i = (-1)^i det(J_w without row i)``, oriented with ``sum(n) >= 0``), and
-    ``cond(J_w) = sqrt(lambda_max / lambda_min)`` of the Gram matrix (``inf`` when singular).
+    For ``J_w`` of shape (..., 4, 3): ``J_w^+ = (J_w^T J_w)^-1 J_w^T`` (the inverse of the
+    3 x 3 Gram matrix ``G`` in closed form), the unit null vector ``n`` of ``J_w^T`` from the
+    cofactors of ``J_w``'s rows (``n_i = (-1)^i det(J_w without row i)``, oriented with
+    ``sum(n) >= 0``), and ``sqrt(tr(G)^3 / det(G))``, an upper bound of ``cond(J_w) =
+    sqrt(lambda_max / lambda_min)`` (``lambda_min >= det / tr^2``; ``inf`` when singular;
+    2.6 times ``cond`` over the rig's default workspace, measured), so that a stack is checked
+    without a LAPACK call per matrix (`condition_numbers` then gives the exact figure where the
+    bound is too high).
     Accurate to ``~cond^2`` rounding units, i.e. 1e-10 at the largest ``cond_max`` that makes
     sense (1e3); poses are checked against ``cond_max`` before the result is used.
 
@@ -609,29 +625,28 @@ def leg_statics(J_w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     -------
     J_pinv : ndarray, shape (..., 3, 4)
     n : ndarray, shape (..., 4)
-    cond : ndarray, shape (...)
+    cond_bound : ndarray, shape (...)
     """
     J_T = np.swapaxes(J_w, -1, -2)
     G = J_T @ J_w
-    lam = np.linalg.eigvalsh(G)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cond = np.where(lam[..., 0] > 0, np.sqrt(lam[..., -1] / lam[..., 0]), np.inf)
-        J_pinv: FloatArray = _sym3_inverse(G) @ J_T
-    r = [J_w[..., i, :] for i in range(4)]
-    n = np.stack(
-        [
-            _det3(r[1], r[2], r[3]),
-            -_det3(r[0], r[2], r[3]),
-            _det3(r[0], r[1], r[3]),
-            -_det3(r[0], r[1], r[2]),
-        ],
-        axis=-1,
-    )
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        G_inv, det = _sym3_inverse(G)
+        tr = G[..., 0, 0] + G[..., 1, 1] + G[..., 2, 2]
+        bound = np.where(det > 0, np.sqrt(tr * tr * tr / det), np.inf)
+        J_pinv: FloatArray = G_inv @ J_T
+    # cofactor i: det of the rows other than i, (j, k, l) = _MINOR_ROWS[i]: r_j . (r_k x r_l)
+    rows = [J_w[..., _MINOR_ROWS[:, m], :] for m in range(3)]  # each (..., 4, 3)
+    n = (rows[0] * _cross(rows[1], rows[2])).sum(axis=-1) * _COFACTOR_SIGNS
     norm = np.sqrt(np.einsum("...i,...i->...", n, n))
     sign = np.where(n.sum(axis=-1) >= 0, 1.0, -1.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         n = n * (sign / norm)[..., None]
-    return J_pinv, n, cond
+    return J_pinv, n, bound
+
+
+def condition_numbers(J: FloatArray) -> FloatArray:
+    """``cond`` of each matrix of a stack (..., m, k) by SVD (``inf`` where rank-deficient)."""
+    return _cond_of_singular_values(np.asarray(np.linalg.svd(J, compute_uv=False), dtype=float))
 
 
 def null_vector(rows: Sequence[Sequence[float]]) -> tuple[float, float, float, float]:
@@ -654,8 +669,10 @@ def null_vector(rows: Sequence[Sequence[float]]) -> tuple[float, float, float, f
 
 def _statics(geom: Geometry, a: FloatArray) -> tuple[FloatArray, FloatArray]:
     """`leg_statics` of ``J_w`` at checked poses ``a`` (..., 3): ``J_w^+`` and ``n``."""
-    J_pinv, n, cond = leg_statics(_cross(*leg_geometry(geom, _rotation(a))[:2]))
-    _check_cond(geom, cond, a)
+    J_w = _cross(*leg_geometry(geom, _rotation(a))[:2])
+    J_pinv, n, bound = leg_statics(J_w)
+    if not np.all(bound <= geom.cond_max):
+        _check_cond(geom, condition_numbers(J_w), a)
     return J_pinv, n
 
 

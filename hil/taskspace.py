@@ -67,8 +67,8 @@ default 1e-10, and the 12 s tilt run's orientation errors agree to 1e-13 deg (me
 MOTION_CHUNK: Final = 25
 """Ticks of the reference motion `TaskLaw` computes in one call (50 ms at 500 Hz)."""
 
-MOTION_STAGES: Final = 4
-"""Parts of `LegTargets.motion_stages` (3 pauses)."""
+MOTION_STAGES: Final = 5
+"""Parts of `LegTargets.motion_stages` (4 pauses)."""
 
 _FD_OFFSETS: Final = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
 """Steps of `FD_STEP_S` at which `LegTargets.motions` evaluates the strokes."""
@@ -358,7 +358,9 @@ class LegTargets:
         yield
         pose = rpy[:, 2]
         I_w = inertia_world(task.platform, rotation_matrix(pose))
-        M_inv, M_leg, n = leg_space_inertia(jacobian_omega(geom, pose), I_w)
+        J_w = jacobian_omega(geom, pose)
+        yield
+        M_inv, M_leg, n = leg_space_inertia(J_w, I_w)
         ym2, ym1, y0, yp1, yp2 = (y[:, k] for k in range(5))
         return LegMotion(
             y=y0,

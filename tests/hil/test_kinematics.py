@@ -13,6 +13,7 @@ from hil.errors import ConfigError, HilError, KinematicsError
 from hil.kinematics import (
     Geometry,
     condition_number,
+    condition_numbers,
     distribute_torque,
     forward_kinematics,
     internal_direction,
@@ -279,7 +280,8 @@ def test_statics_of_a_stack_of_poses_are_those_of_each_pose() -> None:
         np.testing.assert_allclose(J_pinv[k], np.linalg.pinv(J[k]), rtol=1e-10, atol=1e-12)
         U, s, _ = np.linalg.svd(J[k])
         np.testing.assert_allclose(n[k], U[:, 3] * np.sign(U[:, 3].sum()), atol=1e-12)
-        assert cond[k] == pytest.approx(s[0] / s[-1], rel=1e-9)
+        assert s[0] / s[-1] * (1 - 1e-12) <= cond[k] < 3 * s[0] / s[-1]  # an upper bound
+        assert condition_numbers(J[k]) == pytest.approx(s[0] / s[-1], rel=1e-12)
         np.testing.assert_allclose(null_vector(J[k].tolist()), n[k], atol=1e-12)
     assert leg_statics(np.zeros((4, 3)))[2] == math.inf
 
