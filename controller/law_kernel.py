@@ -42,6 +42,12 @@ y, ydot, z3]`` (`OUT_COLUMNS`): the saturated command and the internals of `law.
 OUT_COLUMNS: Final = ("u", "u_unsat", "branch", "e", "v", "y", "ydot", "z3")
 """The columns of the kernel's ``out`` rows."""
 
+COUPLED_REF_COLUMNS: Final = ("y", "yd", "ydd", "yddd", "F", "dF", "M_inv", "M_leg", "n")
+"""A leg's row of `LawKernel.coupled`'s reference, in this order: ``y_ref`` and its three
+derivatives (m, m/s, m/s^2, m/s^3), the inverse-dynamics force and its rate (N, N/s), the
+leg's rows of ``M_inv`` (1/kg) and ``M_leg`` (kg), one value per leg each, and its component
+of ``n``: ``6 + 2 N + 1`` floats."""
+
 
 def _clip(x: float, c: float) -> float:
     """``x`` clipped to ``[-c, c]`` (NaN passes, as ``np.clip``)."""
@@ -528,6 +534,116 @@ class LawKernel:
             row.append(sv_next)
         branch = 1.0 if rr > 0.0 else (-1.0 if rr < 0.0 else 0.0)
         return row, [u, u_unsat, branch, e, v, yi, yd, z3]
+
+    def coupled(
+        self,
+        state: Rows,
+        y: Values,
+        ydot: Values,
+        p1: Values,
+        p2: Values,
+        ref: Rows,
+        preload: float,
+        internal_rate: float,
+        lead: float,
+        position_gain: float,
+    ) -> KernelOut:
+        """One tick of the coupled law for the legs of a platform: `redundancy.step` in floats.
+
+        ``state`` and the returned rows as in `step` (only ``z_c`` and ``u_hist`` change); the
+        ``out`` rows are `OUT_COLUMNS` with the model's acceleration ``a_hat`` for ``z3``.
+        ``ref`` holds a row per leg, `COUPLED_REF_COLUMNS`: the reference motion
+        (`redundancy.LegMotion` at this tick) with the leg's rows of ``M_inv`` and ``M_leg``.
+        ``preload`` (N), ``internal_rate`` (1/s), ``lead`` (s) and ``position_gain`` (1/s) as
+        for `redundancy.step`. Sums of products run left to right over the legs; numpy's
+        matrix products may sum in another order, so the two agree to rounding
+        (tests/controller/test_law_kernel.py).
+
+        Raises
+        ------
+        ValueError
+            The inputs do not all have one value per state row, or ``ref`` rows of another
+            width.
+        """
+        n = len(state)
+        width = 6 + 2 * n + 1
+        if not (
+            len(y) == n
+            and len(ydot) == n
+            and len(p1) == n
+            and len(p2) == n
+            and len(ref) == n
+            and all(len(r) == width for r in ref)
+        ):
+            raise ValueError(
+                f"LawKernel.coupled: expected {n} values per input and {n} reference rows of "
+                f"{width}, got {[len(v) for v in (y, ydot, p1, p2)]} and "
+                f"{[len(r) for r in ref]}"
+            )
+        m = self.model
+        A6, A7, M, kf, Ci, Ce, c1, c3, a1, a2, ps, p0, reg2 = m.law
+        Kb0, Kb1, Kb2 = self.K_b
+        at_h, at_s = self.layout[1], self.layout[2]
+        i_inv, i_leg, i_n = 6, 6 + n, 6 + 2 * n
+        F: list[float] = []
+        dev: list[float] = []  # F - F_ref
+        for i in range(n):
+            Fi = A6 * p1[i] - A7 * p2[i] - kf * ydot[i]
+            F.append(Fi)
+            dev.append(Fi - ref[i][4])
+        a_hat: list[float] = []
+        v_all: list[float] = []
+        dv: list[float] = []  # v - yddd_ref: the servo's correction of the jerk
+        for i in range(n):
+            r = ref[i]
+            acc = r[2] + _dot(dev, 0, r[i_inv:i_leg])
+            a_hat.append(acc)
+            v = r[3] - (
+                (y[i] - r[0]) * Kb0
+                + (ydot[i] - r[1]) * Kb1
+                + (acc - r[2]) * Kb2
+                + _dot(state[i], 0, self.K_c)
+            )
+            v_all.append(v)
+            dv.append(v - r[3])
+        dF: list[float] = []
+        nF = 0.0
+        for i in range(n):
+            r = ref[i]
+            dF.append(r[5] + _dot(dv, 0, r[i_leg:i_n]))
+            nF = nF + r[i_n] * F[i]
+        ndF = 0.0
+        for i in range(n):
+            ndF = ndF + ref[i][i_n] * dF[i]
+        along = internal_rate * (preload - nF) - ndF  # the internal-force loop, along n
+        state_rows: Rows = []
+        out_rows: Rows = []
+        for i in range(n):
+            r, s_row = ref[i], state[i]
+            pa, pb = p1[i], p2[i]
+            e = r[0] - y[i]
+            ydot_p = r[1] + lead * r[2] + position_gain * e
+            z3_p = (A6 * pa - A7 * pb - kf * ydot_p) / M
+            jerk = (dF[i] + r[i_n] * along + kf * (a_hat[i] - z3_p)) / M
+            # eq. (12) without load at ydot_p (linearization.solve_input)
+            li = Ci * (pa - pb)
+            xi5 = c1 * (A6 * ydot_p + li + Ce * (pa - p0))
+            xi6 = c3 * (A7 * ydot_p + li - Ce * (pb - p0))
+            rr = jerk - (m.neg_damping * z3_p - xi5 - xi6)
+            gain = _gain(rr >= 0.0, pa, pb, a1, a2, ps, p0, reg2)
+            if gain < m.g_min:
+                gain = m.g_min
+            u_unsat = rr / gain
+            u = _clip(u_unsat, self.u_limit)
+            row = self.servo(s_row, e, u != u_unsat, u_unsat)
+            row += s_row[self.ell : at_h]  # w_buf, unchanged
+            row += s_row[at_h + 1 : at_s]  # u_hist, shifted
+            row.append(u)
+            row += s_row[at_s:]  # the spool states, unchanged
+            state_rows.append(row)
+            branch = 1.0 if rr > 0.0 else (-1.0 if rr < 0.0 else 0.0)
+            out_rows.append([u, u_unsat, branch, e, v_all[i], y[i], ydot[i], a_hat[i]])
+        return state_rows, out_rows
 
     def servo(self, s_row: list[float], e: float, saturated: bool, u_unsat: float) -> list[float]:
         """``z_c+ = A_d z_c + B_d e`` (Step 9) of one leg, ``z_c`` the first ``l`` of

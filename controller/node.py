@@ -202,7 +202,6 @@ class ControllerNode:
         # (never modified in place: a queued log record may hold one)
         self._rows = law.initial_rows(self.n, params)  # the law's state (`law.step_rows`)
         self._law_k = 0  # ticks of the law since RUNNING began
-        self._task_state = law.initial_state(self.n, params)  # the task-space law's state
         self._u = [0.0] * self.n  # spool commands, m
         self._u_sent = [0.0] * self.n  # % of x_v,max sent last cycle (rate limit)
         self._last_y = [float("nan")] * self.n  # frozen-sensor check (`_frozen_sensor`)
@@ -276,8 +275,6 @@ class ControllerNode:
     @property
     def state(self) -> law.ControllerState:
         """The control law's state (a task-space scenario: the coupled law's)."""
-        if self.targets is not None:
-            return self._task_state
         return law.state_from_rows(self.params, self._rows, self._law_k)
 
     def _schedule(self, bus: str, names: list[str]) -> list[tuple[int, int]]:
@@ -479,7 +476,6 @@ class ControllerNode:
         if mode is Mode.RUNNING:
             self._rows = law.initial_rows(self.n, self.params)
             self._law_k = 0
-            self._task_state = law.initial_state(self.n, self.params)
             if self.t_run_ns is None:
                 self.t_run_ns = t_ns
         level = "ERROR" if mode is Mode.FAULT else "INFO"
@@ -495,29 +491,26 @@ class ControllerNode:
         assert self.t_run_ns is not None
         t_s = t_ns / 1e9
         tau = (t_ns - self.t_run_ns) / 1e9
-        if self.targets is not None:
-            self._task_state, u_a, internals, y_ref_a = self.targets.step(
-                self._task_state, self.y, self.ydot, self.p1, self.p2, tau
+        rows = self._rows
+        if self.targets is not None:  # the coupled law (z3 is its model's acceleration)
+            self._rows, out, y_ref = self.targets.step_rows(
+                rows, self._y, self._ydot, self._p1, self._p2, tau
             )
-            y_ref, u = y_ref_a.tolist(), u_a.tolist()
-            e, z, v = internals.e.tolist(), internals.z.tolist(), internals.v.tolist()
-            z_c = internals.z_c.tolist()
         else:
             y_ref = [f(tau) for f in self._ref_at]
             F_hat = [f(tau) for f in self._load_at]
             dF_hat = [f(tau) for f in self._load_rate_at]
-            rows = self._rows
             self._rows, out = law.step_rows(
                 self.params, rows, self._y, self._ydot, self._p1, self._p2, y_ref, F_hat, dF_hat
             )
-            self._law_k += 1
-            # out rows: law_kernel.OUT_COLUMNS (u, u_unsat, branch, e, v, y, ydot, z3)
-            u = [o[0] for o in out]
-            e = [o[3] for o in out]
-            v = [o[4] for o in out]
-            z = [o[5:8] for o in out]
-            ell = self._ell
-            z_c = [r[:ell] for r in rows]  # the internal model the tick used
+        self._law_k += 1
+        # out rows: law_kernel.OUT_COLUMNS (u, u_unsat, branch, e, v, y, ydot, z3)
+        u = [o[0] for o in out]
+        e = [o[3] for o in out]
+        v = [o[4] for o in out]
+        z = [o[5:8] for o in out]
+        ell = self._ell
+        z_c = [r[:ell] for r in rows]  # the internal model the tick used
         self.law_calls += 1
         self._u = u
         self.tracking.add(tau, e)

@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.law import ControllerParams, ControllerState, Internals, servo_update
+from controller.law_kernel import KernelOut, Rows, Values
 from controller.linearization import coordinates, solve_input
 from hil.errors import DesignError
 from hil.kinematics import condition_numbers, leg_statics
@@ -244,3 +245,45 @@ def step(
         z_c=z_c, w_buf=state.w_buf, u_hist=u_hist, spool=state.spool, k=state.k + 1
     )
     return new, u, internals
+
+
+def reference_rows(ref: LegMotion) -> list[Rows]:
+    """A table of motions (leading time axis, `hil.taskspace.LegTargets.motions`) as the
+    kernel's reference rows: per time, a row per leg of `law_kernel.COUPLED_REF_COLUMNS`."""
+    cols = [ref.y, ref.yd, ref.ydd, ref.yddd, ref.F, ref.dF]
+    table = np.concatenate([np.stack(cols, axis=-1), ref.M_inv, ref.M_leg, ref.n[..., None]], -1)
+    out: list[Rows] = table.tolist()
+    return out
+
+
+def step_rows(
+    params: ControllerParams,
+    state: Rows,
+    y: Values,
+    ydot: Values,
+    p1: Values,
+    p2: Values,
+    ref: Rows,
+    preload_n: float = 0.0,
+    internal_rate: float = INTERNAL_FORCE_RATE,
+    lead_s: float = 0.0,
+    position_gain: float = POSITION_GAIN,
+) -> KernelOut:
+    """`step` on Python floats: the law's state as rows (`law.initial_rows`), the reference
+    as `reference_rows`, through the compiled `law_kernel.LawKernel.coupled`.
+
+    Returns ``(new_state, out)`` as `law.step_rows` does (``out``'s ``z3`` column is
+    ``a_hat``). Agrees with `step` to rounding (its matrix products may sum in another order).
+
+    Raises
+    ------
+    DesignError
+        The inputs do not fit together (one value per leg, reference rows of
+        ``6 + 2 N + 1``), or are not lists of numbers (compiled kernel).
+    """
+    try:
+        return params.kernel.coupled(
+            state, y, ydot, p1, p2, ref, preload_n, internal_rate, lead_s, position_gain
+        )
+    except (ValueError, TypeError) as err:  # the kernel imports no project module
+        raise DesignError(f"redundancy.step_rows: {err}") from err

@@ -35,6 +35,7 @@ import numpy.typing as npt
 
 from controller import redundancy
 from controller.law import ControllerParams, ControllerState, Internals
+from controller.law_kernel import Rows, Values
 from controller.redundancy import LegMotion, leg_space_inertia
 from hil.errors import ConfigError, KinematicsError
 from hil.kinematics import (
@@ -454,7 +455,10 @@ class TaskLaw:
     on ``tau = k Ts``: it is computed `MOTION_CHUNK` ticks at a time (`LegTargets.motions`,
     whose cost is mostly per call, not per time) and each tick takes its row. While a tick
     uses chunk ``c``, it also runs one of the `MOTION_STAGES` parts of chunk ``c + 1``
-    (`LegTargets.motion_stages`), so no tick pays for a whole chunk. Chunk ``c`` always
+    (`LegTargets.motion_stages`), then, one more tick, makes its rows for the compiled kernel
+    (`controller.redundancy.reference_rows`), so no tick pays for a whole chunk. The node
+    runs the law on those rows (`step_rows`, `controller.redundancy.step_rows`); `step` is
+    the same law on arrays, the readable form the tests compare it with. Chunk ``c`` always
     holds ticks ``c * MOTION_CHUNK ..`` and a row depends on its time only, so a run and its
     replay see the same rows whatever the order; a jump (a replay from mid-run) computes its
     chunk at once, and a time off the ticks is computed alone (`LegTargets.motion`, the same
@@ -478,53 +482,92 @@ class TaskLaw:
         self.period_ns = round(params.gains.Ts * 1e9)
         self.chunks_computed = 0
         self.chunks_at_once = 0
-        self._chunk_index, self._chunk_tau, self._chunk = self._whole_chunk(0)
-        self._next_index = -1
-        self._next: Generator[None, None, LegMotion] | None = None
-        self._next_tau: list[float] = []
-        self._next_table: LegMotion | None = None
+        self._chunk = self._whole_chunk(0)
+        self._next: _Chunk | None = None
+        self._stages: Generator[None, None, LegMotion] | None = None
 
     def _ticks(self, c: int) -> FloatArray:
         ticks = np.arange(c * MOTION_CHUNK, (c + 1) * MOTION_CHUNK, dtype=np.int64)
         tau: FloatArray = ticks * self.period_ns / 1e9  # as the node computes tau: ns / 1e9
         return tau
 
-    def _whole_chunk(self, c: int) -> tuple[int, list[float], LegMotion]:
+    def _whole_chunk(self, c: int) -> _Chunk:
         tau = self._ticks(c)
         self.chunks_computed += 1
         self.chunks_at_once += 1
-        return c, tau.tolist(), self.targets.motions(tau)
+        table = self.targets.motions(tau)
+        return _Chunk(c, tau.tolist(), table, redundancy.reference_rows(table))
 
     def _advance_next(self) -> None:
-        """One part of the chunk after the current one (started when there is none)."""
-        c = self._chunk_index + 1
-        if self._next_index != c:
+        """One part of the chunk after the current one (begun when there is none): the
+        `MOTION_STAGES` parts of the motions, then their rows for the kernel."""
+        c = self._chunk.index + 1
+        nxt = self._next
+        if nxt is None or nxt.index != c:
             tau = self._ticks(c)
-            self._next_index, self._next_tau = c, tau.tolist()
-            self._next, self._next_table = self.targets.motion_stages(tau), None
-            return
-        if self._next is None:
-            return
-        try:
-            next(self._next)
-        except StopIteration as done:
-            self._next, self._next_table = None, done.value
+            self._next = _Chunk(c, tau.tolist(), None, None)
+            self._stages = self.targets.motion_stages(tau)
+        elif self._stages is not None:
+            try:
+                next(self._stages)
+            except StopIteration as done:
+                self._stages, nxt.table = None, done.value
+        elif nxt.rows is None and nxt.table is not None:
+            nxt.rows = redundancy.reference_rows(nxt.table)
             self.chunks_computed += 1
+
+    def _chunk_of(self, tau_s: float) -> tuple[_Chunk, int] | None:
+        """The chunk holding tick ``tau_s`` and its row (None: ``tau_s`` is no tick time)."""
+        k = round(tau_s * 1e9 / self.period_ns)
+        if k * self.period_ns / 1e9 != tau_s:
+            return None
+        c, i = divmod(k, MOTION_CHUNK)
+        if c != self._chunk.index:
+            nxt = self._next
+            if nxt is not None and nxt.index == c and nxt.rows is not None:
+                self._chunk, self._next = nxt, None
+            else:  # a jump (or the next chunk not ready): compute it now
+                self._chunk = self._whole_chunk(c)
+        self._advance_next()
+        return self._chunk, i
 
     def reference(self, tau_s: float) -> LegMotion:
         """The reference motion at ``tau_s`` (the row of its tick, see the class docstring)."""
-        k = round(tau_s * 1e9 / self.period_ns)
-        if k * self.period_ns / 1e9 != tau_s:
+        at = self._chunk_of(tau_s)
+        if at is None:
             return self.targets.motion(tau_s)
-        c, i = divmod(k, MOTION_CHUNK)
-        if c != self._chunk_index:
-            if c == self._next_index and self._next_table is not None:
-                self._chunk_index, self._chunk_tau = c, self._next_tau
-                self._chunk, self._next_table = self._next_table, None
-            else:  # a jump (or the next chunk not ready): compute it now
-                self._chunk_index, self._chunk_tau, self._chunk = self._whole_chunk(c)
-        self._advance_next()
-        return self._chunk.at(i)
+        chunk, i = at
+        assert chunk.table is not None
+        return chunk.table.at(i)
+
+    def reference_rows(self, tau_s: float) -> Rows:
+        """`reference` as the kernel's rows (`controller.redundancy.reference_rows`)."""
+        at = self._chunk_of(tau_s)
+        if at is None:
+            return redundancy.reference_rows(self.targets.motions(np.array([tau_s])))[0]
+        chunk, i = at
+        assert chunk.rows is not None
+        return chunk.rows[i]
+
+    def step_rows(
+        self, state: Rows, y: Values, ydot: Values, p1: Values, p2: Values, tau_s: float
+    ) -> tuple[Rows, Rows, Values]:
+        """One tick at scenario time ``tau_s`` on Python floats (`redundancy.step_rows`): the
+        new state rows, the ``out`` rows (`law_kernel.OUT_COLUMNS`, ``a_hat`` for ``z3``)
+        and the leg references ``y_ref`` (m)."""
+        ref = self.reference_rows(tau_s)
+        new, out = redundancy.step_rows(
+            self.params,
+            state,
+            y,
+            ydot,
+            p1,
+            p2,
+            ref,
+            preload_n=self.task.preload_n,
+            lead_s=self.lead_s,
+        )
+        return new, out, [r[0] for r in ref]
 
     def step(
         self,
@@ -535,8 +578,8 @@ class TaskLaw:
         p2: FloatArray,
         tau_s: float,
     ) -> tuple[ControllerState, FloatArray, Internals, FloatArray]:
-        """One tick at scenario time ``tau_s``: new state, spool command (m), internals and
-        the leg references ``y_ref`` (m)."""
+        """`step_rows` in the readable form (`controller.redundancy.step` on arrays): new
+        state, spool command (m), internals and the leg references ``y_ref`` (m)."""
         ref = self.reference(tau_s)
         new, u, internals = redundancy.step(
             self.params,
@@ -551,6 +594,17 @@ class TaskLaw:
             lead_s=self.lead_s,
         )
         return new, u, internals, ref.y
+
+
+@dataclass
+class _Chunk:
+    """`MOTION_CHUNK` ticks of `TaskLaw`'s reference from tick ``index * MOTION_CHUNK``: their
+    times, the motions (None while being computed) and the kernel's rows (None until made)."""
+
+    index: int
+    tau: list[float]
+    table: LegMotion | None
+    rows: list[Rows] | None
 
 
 def task_controller(

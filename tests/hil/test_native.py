@@ -27,6 +27,7 @@ KERNEL_TESTS = (
     "tests/controller/test_law_kernel.py",
     "tests/controller/test_law.py",
     "tests/controller/test_law_coefficients.py",
+    "tests/controller/test_redundancy.py",
     "tests/plant_emulator/test_rk4_kernel.py",
     "tests/plant_emulator/test_integrator.py",
     "tests/plant_emulator/test_platform.py",

@@ -169,7 +169,7 @@ def test_task_law_reference_rows_depend_on_the_tick_only() -> None:
     n = 3 * MOTION_CHUNK + 7
     rows = [law_.reference(k * period / 1e9) for k in range(n)]
     assert law_.chunks_at_once == 1  # chunk 0, before the loop: the rest came a part a tick
-    assert law_.chunks_computed == 5  # chunks 0-3 used, 4 begun
+    assert law_.chunks_computed == 5  # chunks 0-3 used, 4 made ahead
     for k in (n - 1, 5, 2 * MOTION_CHUNK, MOTION_CHUNK - 1):
         assert _same(jumps.reference(k * period / 1e9), rows[k])
     assert jumps.chunks_at_once > 1
