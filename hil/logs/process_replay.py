@@ -173,14 +173,15 @@ def check_controller(
     tolerance_pct : float
         Allowed difference of a ``SpoolSetpoint`` in % of the spool stroke (0: bytes equal).
     make_params : callable, optional
-        Builds the control law from (config, rig); default `hil.session.design`.
+        Builds the control law from (config, rig); default `hil.session.design` for the
+        recorded scenario (a task-space scenario has its own design).
     """
     from hil.scenario import load_scenario
     from hil.session import design
 
     cfg, rig = recorded_config(log)
     scenario = load_scenario(cfg.scenario.name, rig.n_legs, cfg.scenario.duration)
-    params = (make_params or design)(cfg, rig)
+    params = make_params(cfg, rig) if make_params is not None else design(cfg, rig, scenario)
     buses = {"valves": SinkBus("valves"), "sensors": SinkBus("sensors")}
     node = ControllerNode(rig, cfg, scenario, buses, params)
     db = node.db["valves"]

@@ -67,6 +67,16 @@ def test_cli_pass_and_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert err.startswith("error:") and "\n" not in err
 
 
+def test_a_task_space_log_replays_identically(tmp_path: Path) -> None:
+    """The tilt scenario's log replays with its own design (not the paper's) and the same
+    reference motion (computed a chunk ahead in the run, in order in the replay)."""
+    assert main(["run", "--scenario", "tilt", "--duration", "0.4", "--out", str(tmp_path)]) == 0
+    with open_log(tmp_path / "controller.mcap") as log:
+        report = check_controller(log)
+    assert report.ok, report.mismatches[:3]
+    assert report.cycles > 200 and report.identical == report.frames
+
+
 def _log_with_overruns(out: Path, totals: list[int], window_s: float) -> None:
     """A controller log of the embedded pair where the loop reports ``totals`` (one per cycle
     from cycle 60, the controller RUNNING), as a real-time loop does; stops at a fault."""
