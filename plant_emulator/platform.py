@@ -19,7 +19,6 @@ the coupled platform") derives it and lists the assumptions.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -43,7 +42,6 @@ from plant_emulator.hydraulics import (
     P1,
     P2,
     XV,
-    XV_DOT,
     YDOT,
     CylinderCoefficients,
     FloatArray,
@@ -61,16 +59,13 @@ from plant_emulator.integrator import (
     pressure_bounds,
     substeps,
 )
-from plant_emulator.rk4_adapter import scalar_rk4
+from plant_emulator.rk4_adapter import coupled_rk4, scalar_rk4
+from plant_emulator.rk4_kernel import LegMotion
 
 N_LEGS: Final = 4
 TRAVEL_MARGIN: Final = 1.5
 """`leg_travel` allows for strokes this much beyond the workspace's (``"stroke"`` volumes)."""
 PLATFORM_STATE_NAMES: Final = ("roll", "pitch", "yaw", "omega_x", "omega_y", "omega_z")
-Rotation = tuple[float, float, float, float, float, float, float, float, float]
-"""A rotation matrix row by row."""
-LegMotion = tuple[float, float, float, float, float]
-"""One leg's ``(y, ydot, J_w row)``: m, m/s, m/rad (3 values)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -382,121 +377,23 @@ class CoupledPlant:
     # --- fast right-hand side ----------------------------------------------------------------
 
     def _setup_fast_path(self) -> None:
-        g, c, p = self.geom, self.c, self.params
-        # per leg: platform joint b (platform frame), d = B_5 - A_i (leg vector R b + d), L_0
-        self._leg_consts = tuple(
-            (*b, *d, L0)
-            for b, d, L0 in zip(
-                g.platform_joints.tolist(),
-                (g.centre - g.base_joints).tolist(),
-                np.asarray(g.neutral_lengths, dtype=float).tolist(),
-                strict=True,
-            )
+        """The compiled kernel of the RK4 substeps and the legs' kinematics (`rk4_kernel`)."""
+        self._kernel = coupled_rk4(
+            self.geom, self.params, scalar_rk4(self.c, *pressure_bounds(self.c))
         )
-        self._inertia = tuple(float(v) for v in p.inertia_b5)
-        self._w_g = p.mass_kg * p.gravity_mps2 * p.com_height_m
-        self._hydraulics = scalar_rk4(c, *pressure_bounds(c))
 
-    def _legs(self, q: Sequence[float]) -> tuple[Rotation, list[LegMotion]]:
-        """``R`` (row by row) and each leg's ``(y, ydot, J_w row)`` at the platform state ``q``.
+    def _legs(self) -> tuple[LegMotion, LegMotion, LegMotion, LegMotion]:
+        """Each leg's ``(y, ydot, J_w row)`` at the platform state `q` (`CoupledRk4.motion`).
 
         ``y_i = L_i - L_i,neutral`` with ``L_i = |R b_i + d_i|``, ``J_w,i = (r_i x d_i) / L_i``
         (``r_i = R b_i``; `hil.kinematics.jacobian_omega`), ``ydot_i = J_w,i . omega``.
         """
-        roll, pitch, yaw, wx, wy, wz = q[0], q[1], q[2], q[3], q[4], q[5]
-        cr, sr = math.cos(roll), math.sin(roll)
-        cp, sp = math.cos(pitch), math.sin(pitch)
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        R = (
-            cy * cp,
-            cy * sp * sr - sy * cr,
-            cy * sp * cr + sy * sr,
-            sy * cp,
-            sy * sp * sr + cy * cr,
-            sy * sp * cr - cy * sr,
-            -sp,
-            cp * sr,
-            cp * cr,
-        )
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
-        legs = []
-        for bx, by, bz, dx, dy, dz, L0 in self._leg_consts:
-            rx = R00 * bx + R01 * by + R02 * bz
-            ry = R10 * bx + R11 * by + R12 * bz
-            rz = R20 * bx + R21 * by + R22 * bz
-            vx, vy, vz = rx + dx, ry + dy, rz + dz
-            L = math.sqrt(vx * vx + vy * vy + vz * vz)
-            jx, jy, jz = (ry * dz - rz * dy) / L, (rz * dx - rx * dz) / L, (rx * dy - ry * dx) / L
-            legs.append((L - L0, jx * wx + jy * wy + jz * wz, jx, jy, jz))
-        return R, legs
-
-    def _rates(self, s: list[float], u_sat: list[float]) -> list[float]:
-        """``d s/dt`` of ``s = (q, p1, p2, xv, xv_dot of each leg)``, `coupled_derivatives`.
-
-        ``u_sat`` are the held spool commands, saturated; the legs' hydraulics are
-        `ScalarRk4.rates` without a load input.
-        """
-        R, legs = self._legs(s)
-        c = self.c
-        A6, A7, k_f = c.A6, c.A7, c.k_f
-        rates = self._hydraulics.rates
-        out = [0.0] * 6
-        tx = ty = tz = 0.0
-        k = 6
-        for (y, ydot, jx, jy, jz), u in zip(legs, u_sat, strict=True):
-            p1, p2, xv, xd = s[k], s[k + 1], s[k + 2], s[k + 3]
-            out.extend(rates(u, 0.0, y, ydot, p1, p2, xv, xd)[P1:])
-            F = A6 * p1 - A7 * p2 - k_f * ydot  # leg_forces
-            tx += jx * F
-            ty += jy * F
-            tz += jz * F
-            k += 4
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
-        wx, wy, wz = s[3], s[4], s[5]
-        wg = self._w_g
-        tx -= wg * R12  # gravity_torque
-        ty += wg * R02
-        # body-frame rates: I_w w = R I R^T w; d(w)/dt = R I^-1 R^T (tau - w x I_w w)
-        Ix, Iy, Iz = self._inertia
-        bx = R00 * wx + R10 * wy + R20 * wz
-        by = R01 * wx + R11 * wy + R21 * wz
-        bz = R02 * wx + R12 * wy + R22 * wz
-        hx = R00 * Ix * bx + R01 * Iy * by + R02 * Iz * bz
-        hy = R10 * Ix * bx + R11 * Iy * by + R12 * Iz * bz
-        hz = R20 * Ix * bx + R21 * Iy * by + R22 * Iz * bz
-        tx -= wy * hz - wz * hy
-        ty -= wz * hx - wx * hz
-        tz -= wx * hy - wy * hx
-        ax = (R00 * tx + R10 * ty + R20 * tz) / Ix
-        ay = (R01 * tx + R11 * ty + R21 * tz) / Iy
-        az = (R02 * tx + R12 * ty + R22 * tz) / Iz
-        pitch, yaw = s[1], s[2]
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        a = (cy * wx + sy * wy) / math.cos(pitch)
-        out[0] = a
-        out[1] = -sy * wx + cy * wy
-        out[2] = wz + math.sin(pitch) * a
-        out[3] = R00 * ax + R01 * ay + R02 * az
-        out[4] = R10 * ax + R11 * ay + R12 * az
-        out[5] = R20 * ax + R21 * ay + R22 * az
-        return out
-
-    def _step(self, s: list[float], u_sat: list[float], h: float) -> list[float]:
-        """One classical RK4 step of ``h`` s of `_rates`, a new list (no clamping)."""
-        f, hh = self._rates, 0.5 * h
-        k1 = f(s, u_sat)
-        k2 = f([a + hh * b for a, b in zip(s, k1, strict=True)], u_sat)
-        k3 = f([a + hh * b for a, b in zip(s, k2, strict=True)], u_sat)
-        k4 = f([a + h * b for a, b in zip(s, k3, strict=True)], u_sat)
-        h6 = h / 6.0
-        return [
-            a + (b1 + b4 + 2.0 * (b2 + b3)) * h6
-            for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
-        ]
+        roll, pitch, yaw, wx, wy, wz = self.q.tolist()
+        return self._kernel.motion((roll, pitch, yaw, wx, wy, wz))
 
     def _set_leg_motion(self) -> None:
         """Write the legs' ``y``, ``ydot`` of the platform state into `x`."""
-        self.x[:, Y : YDOT + 1] = [leg[:2] for leg in self._legs(self.q.tolist())[1]]
+        self.x[:, Y : YDOT + 1] = [leg[:2] for leg in self._legs()]
 
     # --- public ------------------------------------------------------------------------------
 
@@ -529,30 +426,20 @@ class CoupledPlant:
         steps = substeps(duration_s, self.dt_max_s)
         if steps:
             self._integrate(u.tolist(), steps)
-        self._set_leg_motion()
+        else:
+            self._set_leg_motion()
         if np.abs(self.x[:, Y]).max() > self.travel_m:
             self.travel_events += 1
         self.t_s += duration_s
         return self.x.copy()
 
-    def _integrate(self, u_cmd: list[float], steps_s: Sequence[float]) -> None:
-        """RK4 substeps of `_rates` over Python floats, clamping each leg after each one."""
-        hyd = self._hydraulics
-        u_sat = [hyd.saturate(u) for u in u_cmd]
-        x = self.x
-        if hyd.ideal_spool:  # the spool is clip(u_cmd), at rest (integrator.rk4_step)
-            x[:, XV] = u_sat
-            x[:, XV_DOT] = 0.0
-        s = self.q.tolist() + x[:, P1:].ravel().tolist()
-        clamp, n_clamped = hyd.clamp, 0
-        for h in steps_s:
-            s = self._step(s, u_sat, h)
-            for k in range(6, len(s), 4):
-                s[k], s[k + 1], s[k + 2], s[k + 3], n = clamp(s[k], s[k + 1], s[k + 2], s[k + 3])
-                n_clamped += n
-        self.q[:] = s[:6]
-        x[:, P1:] = np.reshape(s[6:], (N_LEGS, N_STATES - P1))
-        self.clamp_events += n_clamped
+    def _integrate(self, u_cmd: list[float], steps_s: tuple[float, ...]) -> None:
+        """RK4 substeps over floats, clamping each leg after each one (`CoupledRk4`), and the
+        legs' ``y``, ``ydot`` of the new pose."""
+        q, rows = self.q.tolist(), self.x.tolist()
+        self.clamp_events += self._kernel.advance_rows(q, rows, u_cmd, steps_s)
+        self.q[:] = q
+        self.x[:] = rows
 
     @property
     def rpy(self) -> FloatArray:
@@ -566,7 +453,7 @@ class CoupledPlant:
 
     def jacobian_omega(self) -> FloatArray:
         """``J_w`` at the current pose (no workspace check), shape (4, 3), a new array."""
-        return np.array([leg[2:] for leg in self._legs(self.q.tolist())[1]])
+        return np.array([leg[2:] for leg in self._legs()])
 
     def leg_forces(self) -> FloatArray:
         """Forces of the legs on the platform, ``A6 p1 - A7 p2 - k_f ydot``, N, shape (4,)."""
@@ -580,7 +467,7 @@ class CoupledPlant:
         ``n . F`` with ``n`` the unit null vector of ``J_w^T``, ``sum(n) > 0``; computed at the
         current pose without the workspace check.
         """
-        n = null_vector([leg[2:] for leg in self._legs(self.q.tolist())[1]])
+        n = null_vector([leg[2:] for leg in self._legs()])
         return float(sum(ni * Fi for ni, Fi in zip(n, self.leg_forces().tolist(), strict=True)))
 
     def measurements(self) -> dict[str, FloatArray]:

@@ -1,14 +1,24 @@
-"""`rk4_kernel.ScalarRk4` built from the rig's `hydraulics.CylinderCoefficients`.
+"""The `rk4_kernel` classes built from the rig's coefficients, geometry and platform.
 
 The kernel module imports the standard library only (mypyc compiles it, `hil.native`), so it
-takes plain numbers; this reads them off the coefficients for `integrator.Plant` and
-`platform.CoupledPlant`.
+takes plain numbers; this reads them off `hydraulics.CylinderCoefficients` for
+`integrator.Plant` and `platform.CoupledPlant` (`scalar_rk4`), and off the geometry and the
+platform for `platform.CoupledPlant` (`coupled_rk4`).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hil.errors import ConfigError
+from hil.kinematics import Geometry
 from plant_emulator.hydraulics import CylinderCoefficients
-from plant_emulator.rk4_kernel import ScalarRk4
+from plant_emulator.rk4_kernel import CoupledRk4, LegConstants, ScalarRk4
+
+if TYPE_CHECKING:  # platform imports this module
+    from plant_emulator.platform import PlatformParams
 
 
 def scalar_rk4(c: CylinderCoefficients, p_lo: float, p_hi: float) -> ScalarRk4:
@@ -51,4 +61,41 @@ def scalar_rk4(c: CylinderCoefficients, p_lo: float, p_hi: float) -> ScalarRk4:
         stroke_volumes=c.volume_model == "stroke",
         p_lo=p_lo,
         p_hi=p_hi,
+    )
+
+
+def coupled_rk4(geom: Geometry, platform: PlatformParams, hydraulics: ScalarRk4) -> CoupledRk4:
+    """The RK4 kernel of the coupled plant (`platform.CoupledPlant`).
+
+    Parameters
+    ----------
+    geom : Geometry
+        Four legs: their platform joints, base joints, B_5 and neutral lengths.
+    platform : PlatformParams
+        Inertia about B_5 and the gravity torque's ``m g d``.
+    hydraulics : ScalarRk4
+        The legs' hydraulics (`scalar_rk4`).
+
+    Returns
+    -------
+    CoupledRk4
+
+    Raises
+    ------
+    ConfigError
+        The geometry has not 4 legs.
+    """
+    b, d = geom.platform_joints.tolist(), (geom.centre - geom.base_joints).tolist()
+    L0 = np.asarray(geom.neutral_lengths, dtype=float).tolist()
+    legs: list[LegConstants] = [
+        (bi[0], bi[1], bi[2], di[0], di[1], di[2], Li) for bi, di, Li in zip(b, d, L0, strict=True)
+    ]
+    if len(legs) != 4:
+        raise ConfigError(f"geometry: the coupled plant has 4 legs, got {len(legs)}")
+    Ix, Iy, Iz = (float(v) for v in platform.inertia_b5)
+    return CoupledRk4(
+        legs=(legs[0], legs[1], legs[2], legs[3]),
+        inertia=(Ix, Iy, Iz),
+        w_g=platform.mass_kg * platform.gravity_mps2 * platform.com_height_m,
+        hydraulics=hydraulics,
     )

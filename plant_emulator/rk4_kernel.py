@@ -332,3 +332,329 @@ class ScalarRk4:
                     n_clamped += n
             rows[i] = [y, v, p1, p2, xv, xd]
         return n_clamped
+
+
+Platform: TypeAlias = tuple[float, float, float, float, float, float]
+"""The platform's state ``(roll, pitch, yaw, omega_x, omega_y, omega_z)`` (rad, rad/s, the
+`platform.PLATFORM_STATE_NAMES`) or its time derivative."""
+Hydraulic: TypeAlias = tuple[float, float, float, float]
+"""One leg's hydraulic state ``(p1, p2, xv, xv_dot)`` (Pa, Pa, m, m/s) or its derivative."""
+Coupled: TypeAlias = tuple[Platform, Hydraulic, Hydraulic, Hydraulic, Hydraulic]
+"""The coupled plant's state (the platform, then legs 1-4), or its time derivative."""
+Spools: TypeAlias = tuple[float, float, float, float]
+"""The four legs' spool commands, m."""
+LegConstants: TypeAlias = tuple[float, float, float, float, float, float, float]
+"""One leg's ``(b_x, b_y, b_z, d_x, d_y, d_z, L_0)``: its platform joint ``b`` (platform frame),
+``d = B_5 - A_i`` (the leg vector is ``R b + d``) and its neutral length ``L_0``, m."""
+Rotation: TypeAlias = tuple[float, float, float, float, float, float, float, float, float]
+"""A rotation matrix row by row."""
+LegMotion: TypeAlias = tuple[float, float, float, float, float]
+"""One leg's ``(y, ydot, J_w row)``: m, m/s, m/rad (3 values)."""
+
+
+def _axpy6(a: Platform, h: float, b: Platform) -> Platform:
+    """``a + h b`` item by item."""
+    return (
+        a[0] + h * b[0], a[1] + h * b[1], a[2] + h * b[2], a[3] + h * b[3], a[4] + h * b[4],
+        a[5] + h * b[5],
+    )  # fmt: skip
+
+
+def _axpy4(a: Hydraulic, h: float, b: Hydraulic) -> Hydraulic:
+    """``a + h b`` item by item."""
+    return a[0] + h * b[0], a[1] + h * b[1], a[2] + h * b[2], a[3] + h * b[3]
+
+
+def _axpy(a: Coupled, h: float, b: Coupled) -> Coupled:
+    """``a + h b`` of the coupled state, item by item."""
+    return (
+        _axpy6(a[0], h, b[0]),
+        _axpy4(a[1], h, b[1]),
+        _axpy4(a[2], h, b[2]),
+        _axpy4(a[3], h, b[3]),
+        _axpy4(a[4], h, b[4]),
+    )
+
+
+def _rk4_6(
+    a: Platform, k1: Platform, k2: Platform, k3: Platform, k4: Platform, h6: float
+) -> Platform:
+    """RK4's ``a + (k1 + k4 + 2 (k2 + k3)) h/6`` item by item (``h6 = h/6``)."""
+    return (
+        a[0] + (k1[0] + k4[0] + 2.0 * (k2[0] + k3[0])) * h6,
+        a[1] + (k1[1] + k4[1] + 2.0 * (k2[1] + k3[1])) * h6,
+        a[2] + (k1[2] + k4[2] + 2.0 * (k2[2] + k3[2])) * h6,
+        a[3] + (k1[3] + k4[3] + 2.0 * (k2[3] + k3[3])) * h6,
+        a[4] + (k1[4] + k4[4] + 2.0 * (k2[4] + k3[4])) * h6,
+        a[5] + (k1[5] + k4[5] + 2.0 * (k2[5] + k3[5])) * h6,
+    )
+
+
+def _rk4_4(
+    a: Hydraulic, k1: Hydraulic, k2: Hydraulic, k3: Hydraulic, k4: Hydraulic, h6: float
+) -> Hydraulic:
+    """RK4's ``a + (k1 + k4 + 2 (k2 + k3)) h/6`` item by item (``h6 = h/6``)."""
+    return (
+        a[0] + (k1[0] + k4[0] + 2.0 * (k2[0] + k3[0])) * h6,
+        a[1] + (k1[1] + k4[1] + 2.0 * (k2[1] + k3[1])) * h6,
+        a[2] + (k1[2] + k4[2] + 2.0 * (k2[2] + k3[2])) * h6,
+        a[3] + (k1[3] + k4[3] + 2.0 * (k2[3] + k3[3])) * h6,
+    )
+
+
+class CoupledRk4:
+    """Classical RK4 of the coupled plant (`platform.coupled_derivatives`) over floats.
+
+    The platform on B_5 and its four legs: ``d(rpy)/dt = E(rpy)^-1 omega``,
+    ``I_w d(omega)/dt = J_w^T F + tau_g - omega x (I_w omega)`` with the leg forces
+    ``F_i = A6 p1_i - A7 p2_i - k_f ydot_i`` (eq. (5) without the leg's mass), and each leg's
+    pressures and spool by `ScalarRk4.rates` (eqs. (1)-(4)) at the ``y_i``, ``ydot_i`` of the
+    pose. `advance_rows` is `platform.CoupledPlant`'s substep loop: RK4 steps of `rates`, each
+    leg clamped after each (`ScalarRk4.clamp`), in one call; `motion` its legs' kinematics.
+
+    Built from plain numbers by `rk4_adapter.coupled_rk4` (keyword only).
+
+    Parameters
+    ----------
+    legs : tuple of 4 LegConstants
+        Each leg's platform joint, ``B_5 - A_i`` and neutral length (`LegConstants`), m.
+    inertia : tuple of 3 float
+        Principal moments about B_5 along the platform axes, kg m^2
+        (`platform.PlatformParams.inertia_b5`).
+    w_g : float
+        ``m g d``, the weight times the height of the centre of mass above B_5, N m
+        (`platform.gravity_torque`).
+    hydraulics : ScalarRk4
+        The legs' hydraulics and clamps (no load input: ``F_L = 0``).
+    """
+
+    __slots__ = ("hydraulics", "inertia", "legs", "w_g")
+
+    def __init__(
+        self,
+        *,
+        legs: tuple[LegConstants, LegConstants, LegConstants, LegConstants],
+        inertia: tuple[float, float, float],
+        w_g: float,
+        hydraulics: ScalarRk4,
+    ) -> None:
+        self.legs = legs
+        self.inertia = inertia
+        self.w_g = w_g
+        self.hydraulics = hydraulics
+
+    def rotation(self, roll: float, pitch: float, yaw: float) -> Rotation:
+        """``R = R_z(yaw) R_y(pitch) R_x(roll)`` row by row (`hil.kinematics.rotation_matrix`)."""
+        cr, sr = math.cos(roll), math.sin(roll)
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        return (
+            cy * cp,
+            cy * sp * sr - sy * cr,
+            cy * sp * cr + sy * sr,
+            sy * cp,
+            sy * sp * sr + cy * cr,
+            sy * sp * cr - cy * sr,
+            -sp,
+            cp * sr,
+            cp * cr,
+        )
+
+    def leg_motion(
+        self, leg: LegConstants, R: Rotation, wx: float, wy: float, wz: float
+    ) -> LegMotion:
+        """One leg's ``(y, ydot, J_w row)`` at the rotation ``R`` and the rate ``omega``.
+
+        ``y = L - L_0`` with ``L = |R b + d|``, ``J_w = (r x d) / L`` (``r = R b``;
+        `hil.kinematics.jacobian_omega`), ``ydot = J_w . omega``.
+        """
+        bx, by, bz, dx, dy, dz, L0 = leg
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        rx = R00 * bx + R01 * by + R02 * bz
+        ry = R10 * bx + R11 * by + R12 * bz
+        rz = R20 * bx + R21 * by + R22 * bz
+        vx, vy, vz = rx + dx, ry + dy, rz + dz
+        L = math.sqrt(vx * vx + vy * vy + vz * vz)
+        jx, jy, jz = (ry * dz - rz * dy) / L, (rz * dx - rx * dz) / L, (rx * dy - ry * dx) / L
+        return L - L0, jx * wx + jy * wy + jz * wz, jx, jy, jz
+
+    def motion(self, q: Platform) -> tuple[LegMotion, LegMotion, LegMotion, LegMotion]:
+        """`leg_motion` of the four legs at the platform state ``q``."""
+        R = self.rotation(q[0], q[1], q[2])
+        wx, wy, wz = q[3], q[4], q[5]
+        legs = self.legs
+        return (
+            self.leg_motion(legs[0], R, wx, wy, wz),
+            self.leg_motion(legs[1], R, wx, wy, wz),
+            self.leg_motion(legs[2], R, wx, wy, wz),
+            self.leg_motion(legs[3], R, wx, wy, wz),
+        )
+
+    def leg_rates(self, m: LegMotion, s: Hydraulic, u_sat: float) -> Hydraulic:
+        """``d(p1, p2, xv, xv_dot)/dt`` of a leg moving with ``m`` (`ScalarRk4.rates`)."""
+        d = self.hydraulics.rates(u_sat, 0.0, m[0], m[1], s[0], s[1], s[2], s[3])
+        return d[2], d[3], d[4], d[5]
+
+    def leg_force(self, m: LegMotion, s: Hydraulic) -> float:
+        """The leg's force on the platform, ``A6 p1 - A7 p2 - k_f ydot``, N."""
+        hyd = self.hydraulics
+        return hyd.A6 * s[0] - hyd.A7 * s[1] - hyd.k_f * m[1]
+
+    def rates(self, s: Coupled, u_sat: Spools) -> Coupled:
+        """``d s/dt`` of the coupled state, `platform.coupled_derivatives`.
+
+        ``u_sat`` are the held spool commands, saturated (`ScalarRk4.saturate`).
+        """
+        q = s[0]
+        roll, pitch, yaw, wx, wy, wz = q
+        R = self.rotation(roll, pitch, yaw)
+        legs = self.legs
+        m1 = self.leg_motion(legs[0], R, wx, wy, wz)
+        m2 = self.leg_motion(legs[1], R, wx, wy, wz)
+        m3 = self.leg_motion(legs[2], R, wx, wy, wz)
+        m4 = self.leg_motion(legs[3], R, wx, wy, wz)
+        tx = ty = tz = 0.0
+        F = self.leg_force(m1, s[1])
+        tx += m1[2] * F
+        ty += m1[3] * F
+        tz += m1[4] * F
+        F = self.leg_force(m2, s[2])
+        tx += m2[2] * F
+        ty += m2[3] * F
+        tz += m2[4] * F
+        F = self.leg_force(m3, s[3])
+        tx += m3[2] * F
+        ty += m3[3] * F
+        tz += m3[4] * F
+        F = self.leg_force(m4, s[4])
+        tx += m4[2] * F
+        ty += m4[3] * F
+        tz += m4[4] * F
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        wg = self.w_g
+        tx -= wg * R12  # gravity_torque
+        ty += wg * R02
+        # body-frame rates: I_w w = R I R^T w; d(w)/dt = R I^-1 R^T (tau - w x I_w w)
+        Ix, Iy, Iz = self.inertia
+        bx = R00 * wx + R10 * wy + R20 * wz
+        by = R01 * wx + R11 * wy + R21 * wz
+        bz = R02 * wx + R12 * wy + R22 * wz
+        hx = R00 * Ix * bx + R01 * Iy * by + R02 * Iz * bz
+        hy = R10 * Ix * bx + R11 * Iy * by + R12 * Iz * bz
+        hz = R20 * Ix * bx + R21 * Iy * by + R22 * Iz * bz
+        tx -= wy * hz - wz * hy
+        ty -= wz * hx - wx * hz
+        tz -= wx * hy - wy * hx
+        ax = (R00 * tx + R10 * ty + R20 * tz) / Ix
+        ay = (R01 * tx + R11 * ty + R21 * tz) / Iy
+        az = (R02 * tx + R12 * ty + R22 * tz) / Iz
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        a = (cy * wx + sy * wy) / math.cos(pitch)
+        dq = (
+            a,
+            -sy * wx + cy * wy,
+            wz + math.sin(pitch) * a,
+            R00 * ax + R01 * ay + R02 * az,
+            R10 * ax + R11 * ay + R12 * az,
+            R20 * ax + R21 * ay + R22 * az,
+        )
+        return (
+            dq,
+            self.leg_rates(m1, s[1], u_sat[0]),
+            self.leg_rates(m2, s[2], u_sat[1]),
+            self.leg_rates(m3, s[3], u_sat[2]),
+            self.leg_rates(m4, s[4], u_sat[3]),
+        )
+
+    def step(self, s: Coupled, u_sat: Spools, h: float) -> Coupled:
+        """One classical RK4 step of ``h`` s of `rates` (no clamping)."""
+        hh = 0.5 * h
+        k1 = self.rates(s, u_sat)
+        k2 = self.rates(_axpy(s, hh, k1), u_sat)
+        k3 = self.rates(_axpy(s, hh, k2), u_sat)
+        k4 = self.rates(_axpy(s, h, k3), u_sat)
+        h6 = h / 6.0
+        return (
+            _rk4_6(s[0], k1[0], k2[0], k3[0], k4[0], h6),
+            _rk4_4(s[1], k1[1], k2[1], k3[1], k4[1], h6),
+            _rk4_4(s[2], k1[2], k2[2], k3[2], k4[2], h6),
+            _rk4_4(s[3], k1[3], k2[3], k3[3], k4[3], h6),
+            _rk4_4(s[4], k1[4], k2[4], k3[4], k4[4], h6),
+        )
+
+    def clamp_leg(self, s: Hydraulic) -> tuple[Hydraulic, int]:
+        """`ScalarRk4.clamp` of one leg: its clamped state and how many values were clamped."""
+        p1, p2, xv, xd, n = self.hydraulics.clamp(s[0], s[1], s[2], s[3])
+        return (p1, p2, xv, xd), n
+
+    def advance_rows(
+        self,
+        q: list[float],
+        rows: list[list[float]],
+        u_cmd: list[float],
+        steps_s: tuple[float, ...],
+    ) -> int:
+        """RK4 substeps of lengths ``steps_s`` with ``u_cmd`` held, clamping after each.
+
+        Each leg's pressures and spool are clamped after each substep (`ScalarRk4.clamp`); an
+        ``"ideal"`` spool is ``clip(u_cmd)`` with zero velocity from the start (none without
+        substeps). Then each leg's ``y``, ``ydot`` follow from the new platform state.
+
+        Parameters
+        ----------
+        q : list of 6 floats
+            The platform state (`Platform`), replaced item by item by the new one.
+        rows : list of 4 lists of 6 floats
+            The legs' states, columns of `hydraulics.STATE_NAMES` (``y``, ``ydot`` are not
+            read); ``rows[i]`` is replaced by the new state of leg ``i`` (a new list).
+        u_cmd : list of 4 floats
+            Spool commands, m (saturated here).
+        steps_s : tuple of float
+            Substep lengths, s.
+
+        Returns
+        -------
+        int
+            Number of state values that were clamped.
+        """
+        hyd = self.hydraulics
+        s: Coupled = (
+            (q[0], q[1], q[2], q[3], q[4], q[5]),
+            (rows[0][2], rows[0][3], rows[0][4], rows[0][5]),
+            (rows[1][2], rows[1][3], rows[1][4], rows[1][5]),
+            (rows[2][2], rows[2][3], rows[2][4], rows[2][5]),
+            (rows[3][2], rows[3][3], rows[3][4], rows[3][5]),
+        )
+        n_clamped = 0
+        if steps_s:
+            u: Spools = (
+                hyd.saturate(u_cmd[0]),
+                hyd.saturate(u_cmd[1]),
+                hyd.saturate(u_cmd[2]),
+                hyd.saturate(u_cmd[3]),
+            )
+            if hyd.ideal_spool:  # the spool is clip(u_cmd), at rest (integrator.rk4_step)
+                s = (
+                    s[0],
+                    (s[1][0], s[1][1], u[0], 0.0),
+                    (s[2][0], s[2][1], u[1], 0.0),
+                    (s[3][0], s[3][1], u[2], 0.0),
+                    (s[4][0], s[4][1], u[3], 0.0),
+                )
+            for h in steps_s:
+                s = self.step(s, u, h)
+                l1, n1 = self.clamp_leg(s[1])
+                l2, n2 = self.clamp_leg(s[2])
+                l3, n3 = self.clamp_leg(s[3])
+                l4, n4 = self.clamp_leg(s[4])
+                s = (s[0], l1, l2, l3, l4)
+                n_clamped += n1 + n2 + n3 + n4
+        p = s[0]
+        q[0], q[1], q[2], q[3], q[4], q[5] = p
+        m1, m2, m3, m4 = self.motion(p)
+        _, l1, l2, l3, l4 = s
+        rows[0] = [m1[0], m1[1], l1[0], l1[1], l1[2], l1[3]]
+        rows[1] = [m2[0], m2[1], l2[0], l2[1], l2[2], l2[3]]
+        rows[2] = [m3[0], m3[1], l3[0], l3[1], l3[2], l3[3]]
+        rows[3] = [m4[0], m4[1], l4[0], l4[1], l4[2], l4[3]]
+        return n_clamped

@@ -229,9 +229,10 @@ def test_fast_path_matches_the_reference(
         x[:, XV_DOT] = RNG.uniform(-1, 1, 4)
         u = RNG.uniform(-1.2, 1.2, 4) * c.spool_limit
         dq_ref, dx_ref = coupled_derivatives(c, plant.geom, plant.params, q, x, u)
-        u_sat = np.clip(u, -c.spool_limit, c.spool_limit).tolist()
-        d = plant._rates(q.tolist() + x[:, P1:].ravel().tolist(), u_sat)
-        dq, dx = np.array(d[:6]), np.reshape(d[6:], (4, 4))
+        u1, u2, u3, u4 = np.clip(u, -c.spool_limit, c.spool_limit).tolist()
+        l1, l2, l3, l4 = (tuple(row) for row in x[:, P1:].tolist())
+        d = plant._kernel.rates((tuple(q.tolist()), l1, l2, l3, l4), (u1, u2, u3, u4))
+        dq, dx = np.array(d[0]), np.array(d[1:])
         np.testing.assert_allclose(dq, dq_ref, rtol=1e-12, atol=1e-12 * np.abs(dq_ref).max())
         ref = dx_ref[:, P1:]
         np.testing.assert_allclose(dx, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
