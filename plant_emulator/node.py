@@ -326,20 +326,20 @@ class EmulatorNode:
             applied = self.in_flight.popleft()
         else:
             applied = targets
-        if self.load_t0_ns is None:  # nothing moves yet: no dynamic load
-            F_L = self.F_rest
-        else:
-            t_mid = (t_ns - self._half_period_ns - self.load_t0_ns) / 1e9
-            F_L = self.load_forces(t_mid)
         plant = self.plant
         extra: dict[str, Any] | None = None
         if isinstance(plant, CoupledPlant):  # the load is the platform's reaction
             plant.advance(np.array(applied), self.period_s)
-            F_L = plant.leg_forces().tolist()
             extra = coupled_truth(plant)
+            F_L = list(extra["leg_force"])  # plant.leg_forces(), computed once
             self.internal_force_max_n = max(self.internal_force_max_n, abs(extra["internal_force"]))
             rows = plant.x.tolist()
         else:
+            if self.load_t0_ns is None:  # nothing moves yet: no dynamic load
+                F_L = self.F_rest
+            else:
+                t_mid = (t_ns - self._half_period_ns - self.load_t0_ns) / 1e9
+                F_L = self.load_forces(t_mid)
             rows = plant.advance_lists(applied, F_L, self.period_s)
         self.counters.clamp_events = plant.clamp_events
         y, ydot, p1, p2, xv, _ = plant.x.T.tolist()
@@ -514,9 +514,10 @@ class EmulatorNode:
 def coupled_truth(plant: CoupledPlant) -> dict[str, Any]:
     """Platform fields of ``/emulator/truth``: rpy (deg), omega (rad/s), leg forces (N), the
     internal (force-fighting) force ``n . F`` (N)."""
+    F = plant.leg_forces().tolist()
     return {
         "rpy_deg": np.degrees(plant.rpy).tolist(),
         "omega": plant.omega.tolist(),
-        "leg_force": plant.leg_forces().tolist(),
-        "internal_force": plant.internal_force(),
+        "leg_force": F,
+        "internal_force": plant.internal_force(F),
     }

@@ -19,6 +19,7 @@ the coupled platform") derives it and lists the assumptions.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -456,19 +457,25 @@ class CoupledPlant:
         return np.array([leg[2:] for leg in self._legs()])
 
     def leg_forces(self) -> FloatArray:
-        """Forces of the legs on the platform, ``A6 p1 - A7 p2 - k_f ydot``, N, shape (4,)."""
-        x, c = self.x, self.c
-        out: FloatArray = c.A6 * x[:, P1] - c.A7 * x[:, P2] - c.k_f * x[:, YDOT]
-        return out
+        """Forces of the legs on the platform, ``A6 p1 - A7 p2 - k_f ydot``, N, shape (4,).
 
-    def internal_force(self) -> float:
+        Leg by leg over floats (the operations of the column expression, without numpy's
+        per-call overhead).
+        """
+        c = self.c
+        A6, A7, k_f = c.A6, c.A7, c.k_f
+        return np.array([A6 * p1 - A7 * p2 - k_f * v for _, v, p1, p2, _, _ in self.x.tolist()])
+
+    def internal_force(self, forces: Sequence[float] | None = None) -> float:
         """Internal (force-fighting) component of `leg_forces`, N (`hil.kinematics`).
 
         ``n . F`` with ``n`` the unit null vector of ``J_w^T``, ``sum(n) > 0``; computed at the
-        current pose without the workspace check.
+        current pose without the workspace check. ``forces`` are the legs' ``F`` (N) if
+        already at hand, the values of `leg_forces` (default: computed here).
         """
         n = null_vector([leg[2:] for leg in self._legs()])
-        return float(sum(ni * Fi for ni, Fi in zip(n, self.leg_forces().tolist(), strict=True)))
+        F = self.leg_forces().tolist() if forces is None else forces
+        return float(sum(ni * Fi for ni, Fi in zip(n, F, strict=True)))
 
     def measurements(self) -> dict[str, FloatArray]:
         """What the leg sensors see, as copies (the keys of `integrator.Plant.measurements`).

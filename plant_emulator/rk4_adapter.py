@@ -12,7 +12,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hil.errors import ConfigError
 from hil.kinematics import Geometry
 from plant_emulator.hydraulics import CylinderCoefficients
 from plant_emulator.rk4_kernel import CoupledRk4, LegConstants, ScalarRk4
@@ -70,7 +69,7 @@ def coupled_rk4(geom: Geometry, platform: PlatformParams, hydraulics: ScalarRk4)
     Parameters
     ----------
     geom : Geometry
-        Four legs: their platform joints, base joints, B_5 and neutral lengths.
+        The four legs' platform joints, base joints and neutral lengths, and B_5.
     platform : PlatformParams
         Inertia about B_5 and the gravity torque's ``m g d``.
     hydraulics : ScalarRk4
@@ -79,19 +78,12 @@ def coupled_rk4(geom: Geometry, platform: PlatformParams, hydraulics: ScalarRk4)
     Returns
     -------
     CoupledRk4
-
-    Raises
-    ------
-    ConfigError
-        The geometry has not 4 legs.
     """
     b, d = geom.platform_joints.tolist(), (geom.centre - geom.base_joints).tolist()
     L0 = np.asarray(geom.neutral_lengths, dtype=float).tolist()
     legs: list[LegConstants] = [
         (bi[0], bi[1], bi[2], di[0], di[1], di[2], Li) for bi, di, Li in zip(b, d, L0, strict=True)
     ]
-    if len(legs) != 4:
-        raise ConfigError(f"geometry: the coupled plant has 4 legs, got {len(legs)}")
     Ix, Iy, Iz = (float(v) for v in platform.inertia_b5)
     return CoupledRk4(
         legs=(legs[0], legs[1], legs[2], legs[3]),

@@ -28,6 +28,7 @@ KERNEL_TESTS = (
     "tests/controller/test_law.py",
     "tests/controller/test_law_coefficients.py",
     "tests/plant_emulator/test_rk4_kernel.py",
+    "tests/plant_emulator/test_rk4_kernel_coupled.py",
     "tests/plant_emulator/test_integrator.py",
     "tests/plant_emulator/test_platform.py",
     "tests/hil/can/test_codec_kernel.py",

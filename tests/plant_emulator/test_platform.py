@@ -389,6 +389,23 @@ def test_platform_rate_for_the_paper_rig() -> None:
 # --- API -------------------------------------------------------------------------------------
 
 
+def test_leg_forces_and_internal_force_of_the_state() -> None:
+    """leg_forces is the column expression bit for bit; internal_force of given forces is
+    that of leg_forces, and it is n . F."""
+    plant = CoupledPlant(load_rig(), rpy0=TILT)
+    c = plant.c
+    plant.x[:, YDOT] = RNG.uniform(-1, 1, 4)
+    plant.x[:, P1 : P2 + 1] = RNG.uniform(0, 21e6, (4, 2))
+    F = plant.leg_forces()
+    assert F.shape == (4,)
+    ref = c.A6 * plant.x[:, P1] - c.A7 * plant.x[:, P2] - c.k_f * plant.x[:, YDOT]
+    assert F.tolist() == ref.tolist()
+    f = plant.internal_force()
+    assert plant.internal_force(F.tolist()) == f
+    assert f == pytest.approx(internal_force(plant.geom, TILT, F), rel=1e-12)
+    assert plant.internal_force([1.0, 0.0, 0.0, 0.0]) != f
+
+
 def test_bad_construction_and_inputs() -> None:
     rig = load_rig()
     with pytest.raises(ConfigError, match="n_legs"):
