@@ -4,17 +4,20 @@
 `integrator.rk4_step` its RK4 step with the clamps. At 4 legs their cost is numpy's per-call
 overhead, not arithmetic (16 right-hand sides per 2 ms period), so `ScalarRk4` computes the
 same thing over Python floats: `ScalarRk4.advance_rows` integrates `integrator.Plant`'s
-independent legs, and `ScalarRk4.rates` and `ScalarRk4.clamp` serve `platform.CoupledPlant`,
-whose legs are coupled through the platform in every stage. The tests check both against the
-reference.
+independent legs, and `CoupledRk4.advance_rows` the substeps of `platform.CoupledPlant`, whose
+legs (`ScalarRk4.rates`, `ScalarRk4.clamp`) are coupled through the platform in every stage
+(`platform.coupled_derivatives`). The tests check both against the reference.
 
 This module imports the standard library only, so that mypyc can compile it (`hil.native`):
-`ScalarRk4` is then a native class, its coefficients C doubles and its methods C functions
-calling each other on unboxed floats, with the same floating-point operations in the same
-order as the ``.py`` (bit for bit the same results, pure or compiled). Written for that: no
-closures or callables held, typed attributes, ``list``/``tuple`` arguments, ``math.pow``
-rather than ``**`` (which mypyc leaves to a call on boxed floats). `rk4_adapter.scalar_rk4`
-builds it from a `hydraulics.CylinderCoefficients`.
+`ScalarRk4` and `CoupledRk4` are then native classes, their coefficients C doubles and their
+methods C functions calling each other on unboxed floats (fixed-length tuples are C structs:
+the coupled state is a tuple of tuples, no list inside the substep loop), with the same
+floating-point operations in the same order as the ``.py`` (bit for bit the same results,
+pure or compiled). Written for that: no closures or callables held, typed attributes,
+``list``/``tuple`` arguments, ``math.pow`` rather than ``**`` (which mypyc leaves to a call on
+boxed floats). `rk4_adapter.scalar_rk4` builds `ScalarRk4` from a
+`hydraulics.CylinderCoefficients`, `rk4_adapter.coupled_rk4` `CoupledRk4` from the geometry
+and the platform.
 """
 
 from __future__ import annotations
