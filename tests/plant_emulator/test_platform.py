@@ -229,9 +229,10 @@ def test_fast_path_matches_the_reference(
         x[:, XV_DOT] = RNG.uniform(-1, 1, 4)
         u = RNG.uniform(-1.2, 1.2, 4) * c.spool_limit
         dq_ref, dx_ref = coupled_derivatives(c, plant.geom, plant.params, q, x, u)
-        u_sat = np.clip(u, -c.spool_limit, c.spool_limit).tolist()
-        d = plant._rates(q.tolist() + x[:, P1:].ravel().tolist(), u_sat)
-        dq, dx = np.array(d[:6]), np.reshape(d[6:], (4, 4))
+        u1, u2, u3, u4 = np.clip(u, -c.spool_limit, c.spool_limit).tolist()
+        l1, l2, l3, l4 = (tuple(row) for row in x[:, P1:].tolist())
+        d = plant._kernel.rates((tuple(q.tolist()), l1, l2, l3, l4), (u1, u2, u3, u4))
+        dq, dx = np.array(d[0]), np.array(d[1:])
         np.testing.assert_allclose(dq, dq_ref, rtol=1e-12, atol=1e-12 * np.abs(dq_ref).max())
         ref = dx_ref[:, P1:]
         np.testing.assert_allclose(dx, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
@@ -386,6 +387,23 @@ def test_platform_rate_for_the_paper_rig() -> None:
 
 
 # --- API -------------------------------------------------------------------------------------
+
+
+def test_leg_forces_and_internal_force_of_the_state() -> None:
+    """leg_forces is the column expression bit for bit; internal_force of given forces is
+    that of leg_forces, and it is n . F."""
+    plant = CoupledPlant(load_rig(), rpy0=TILT)
+    c = plant.c
+    plant.x[:, YDOT] = RNG.uniform(-1, 1, 4)
+    plant.x[:, P1 : P2 + 1] = RNG.uniform(0, 21e6, (4, 2))
+    F = plant.leg_forces()
+    assert F.shape == (4,)
+    ref = c.A6 * plant.x[:, P1] - c.A7 * plant.x[:, P2] - c.k_f * plant.x[:, YDOT]
+    assert F.tolist() == ref.tolist()
+    f = plant.internal_force()
+    assert plant.internal_force(F.tolist()) == f
+    assert f == pytest.approx(internal_force(plant.geom, TILT, F), rel=1e-12)
+    assert plant.internal_force([1.0, 0.0, 0.0, 0.0]) != f
 
 
 def test_bad_construction_and_inputs() -> None:
