@@ -395,7 +395,8 @@ def forward_kinematics(
     it sees the part of the length errors along the internal direction `internal_direction`
     (a single leg off by ``e`` gives about ``|n_i e| / 2``, i.e. ``|e| / 4`` near neutral), the
     rest is indistinguishable from a pose change. Each step solves ``J d = -(L - L_measured)``
-    in the least-squares sense by SVD of `jacobian`; it stops when ``max |d| < tol_rad``
+    in the least-squares sense (normal equations of `jacobian` in scalars, `_least_squares_step`;
+    the rank checked by ``cond(J)``); it stops when ``max |d| < tol_rad``
     (quadratic convergence for consistent lengths: at most 6 steps from ``rpy = 0`` over the
     workspace).
 
