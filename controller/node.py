@@ -226,7 +226,7 @@ class ControllerNode:
         self.t_run_ns: int | None = None  # when RUNNING began: the scenario's time zero
         self.tracking = TrackingStats(self.n)
         # a task-space scenario: the coupled law (controller.redundancy), orientation tracking
-        self.targets, self.orientation = task_controller(rig, scenario, params)
+        self.targets, self.orientation = task_controller(rig, scenario, params, self.period_ns)
         self.frames_sent = 0
         self.frames_received = 0
         self.rejected: dict[str, int] = {}

@@ -55,7 +55,7 @@ from controller.law import ControllerParams, ControllerState, Internals, servo_u
 from controller.law_kernel import KernelOut, Rows, Values
 from controller.linearization import coordinates, solve_input
 from hil.errors import DesignError
-from hil.kinematics import condition_numbers, leg_statics
+from hil.kinematics import BOUND_TRUSTED, condition_numbers, leg_statics
 
 FloatArray = NDArray[np.float64]
 
@@ -150,7 +150,7 @@ def leg_space_inertia(
             f"got {J_w.shape}, {I_w.shape}"
         )
     J_pinv, n, bound = leg_statics(J_w)
-    if not np.all(bound < SINGULAR_COND):
+    if not np.all(bound < min(SINGULAR_COND, BOUND_TRUSTED)):
         cond = condition_numbers(J_w)
         singular = ~(cond < SINGULAR_COND)
         if np.any(singular):

@@ -123,8 +123,8 @@ class Geometry:
         for name, lim in zip(ANGLE_NAMES, self.rpy_limit_rad, strict=True):
             if not 0 < lim < math.pi / 2:
                 raise ConfigError(f"rpy_limit_rad: {name} limit must be in (0, pi/2), got {lim!r}")
-        if not self.cond_max > 1:
-            raise ConfigError(f"cond_max: must be > 1, got {self.cond_max!r}")
+        if not (math.isfinite(self.cond_max) and self.cond_max > 1):
+            raise ConfigError(f"cond_max: must be finite and > 1, got {self.cond_max!r}")
         z = np.zeros((N_LEGS, 1))
         a = np.hstack([_SIGNS * [0.5 * self.l3, 0.5 * self.l4], z])
         b = np.hstack([_SIGNS * [0.5 * self.l1, 0.5 * self.l2], z])
@@ -604,6 +604,9 @@ def _sym3_inverse(G: FloatArray) -> tuple[FloatArray, FloatArray]:
     return out, det
 
 
+BOUND_TRUSTED: Final = 1.0e6
+"""`leg_statics`' bound of ``cond`` decides alone only below this; above it, the SVD does."""
+
 _MINOR_ROWS: Final = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
 _COFACTOR_SIGNS: Final = np.array([1.0, -1.0, 1.0, -1.0])
 
@@ -618,7 +621,9 @@ def leg_statics(J_w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     sqrt(lambda_max / lambda_min)`` (``lambda_min >= det / tr^2``; ``inf`` when singular;
     2.6 times ``cond`` over the rig's default workspace, measured), so that a stack is checked
     without a LAPACK call per matrix (`condition_numbers` then gives the exact figure where the
-    bound is too high).
+    bound is too high). The bound holds only while ``det`` is more than rounding noise: up to
+    `BOUND_TRUSTED`; above it, only the SVD decides (a rank-2 matrix's rounded ``det`` can make
+    the bound ~4e8).
     Accurate to ``~cond^2`` rounding units, i.e. 1e-10 at the largest ``cond_max`` that makes
     sense (1e3); poses are checked against ``cond_max`` before the result is used.
 
@@ -628,15 +633,19 @@ def leg_statics(J_w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     n : ndarray, shape (..., 4)
     cond_bound : ndarray, shape (...)
     """
-    J_T = np.swapaxes(J_w, -1, -2)
-    G = J_T @ J_w
+    # each matrix scaled by a power of two near 1 / max|J_w| (exact: the same bits after), so
+    # that the Gram matrix's determinant (~|J_w|^6) neither underflows nor overflows
+    k = np.ldexp(1.0, -np.frexp(np.abs(J_w).max(axis=(-2, -1)))[1])[..., None, None]
+    Js = J_w * k
+    J_T = np.swapaxes(Js, -1, -2)
+    G = J_T @ Js
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         G_inv, det = _sym3_inverse(G)
         tr = G[..., 0, 0] + G[..., 1, 1] + G[..., 2, 2]
         bound = np.where(det > 0, np.sqrt(tr * tr * tr / det), np.inf)
-        J_pinv: FloatArray = G_inv @ J_T
+        J_pinv: FloatArray = (G_inv @ J_T) * k
     # cofactor i: det of the rows other than i, (j, k, l) = _MINOR_ROWS[i]: r_j . (r_k x r_l)
-    rows = [J_w[..., _MINOR_ROWS[:, m], :] for m in range(3)]  # each (..., 4, 3)
+    rows = [Js[..., _MINOR_ROWS[:, m], :] for m in range(3)]  # each (..., 4, 3)
     n = (rows[0] * _cross(rows[1], rows[2])).sum(axis=-1) * _COFACTOR_SIGNS
     norm = np.sqrt(np.einsum("...i,...i->...", n, n))
     sign = np.where(n.sum(axis=-1) >= 0, 1.0, -1.0)
@@ -664,6 +673,8 @@ def null_vector(rows: Sequence[Sequence[float]]) -> tuple[float, float, float, f
     A, B, C, D = rows
     n = (det(B, C, D), -det(A, C, D), det(A, B, D), -det(A, B, C))
     norm = math.sqrt(sum(v * v for v in n))
+    if not norm > 0:
+        raise KinematicsError("null_vector: J_w is rank-deficient (all its 3 x 3 minors are 0)")
     k = (1.0 if sum(n) >= 0 else -1.0) / norm
     return n[0] * k, n[1] * k, n[2] * k, n[3] * k
 
@@ -672,7 +683,7 @@ def _statics(geom: Geometry, a: FloatArray) -> tuple[FloatArray, FloatArray]:
     """`leg_statics` of ``J_w`` at checked poses ``a`` (..., 3): ``J_w^+`` and ``n``."""
     J_w = _cross(*leg_geometry(geom, _rotation(a))[:2])
     J_pinv, n, bound = leg_statics(J_w)
-    if not np.all(bound <= geom.cond_max):
+    if not np.all(bound <= min(geom.cond_max, BOUND_TRUSTED)):
         _check_cond(geom, condition_numbers(J_w), a)
     return J_pinv, n
 

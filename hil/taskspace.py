@@ -37,7 +37,7 @@ from controller import redundancy
 from controller.law import ControllerParams, ControllerState, Internals
 from controller.law_kernel import Rows, Values
 from controller.redundancy import LegMotion, leg_space_inertia
-from hil.errors import ConfigError, KinematicsError
+from hil.errors import ConfigError, HilError, KinematicsError
 from hil.kinematics import (
     Geometry,
     distribute_torque,
@@ -67,6 +67,9 @@ default 1e-10, and the 12 s tilt run's orientation errors agree to 1e-13 deg (me
 
 MOTION_CHUNK: Final = 25
 """Ticks of the reference motion `TaskLaw` computes in one call (50 ms at 500 Hz)."""
+
+CHECK_BLOCK: Final = 5000
+"""Ticks per array call in `check_reference` (10 s at 500 Hz)."""
 
 MOTION_STAGES: Final = 5
 """Parts of `LegTargets.motion_stages` (4 pauses)."""
@@ -475,11 +478,16 @@ class TaskLaw:
     """
 
     def __init__(
-        self, task: TaskSpace, geom: Geometry, params: ControllerParams, lead_s: float
+        self,
+        task: TaskSpace,
+        geom: Geometry,
+        params: ControllerParams,
+        lead_s: float,
+        period_ns: int | None = None,
     ) -> None:
         self.task, self.params, self.lead_s = task, params, lead_s
         self.targets = LegTargets(task, geom, params.model.M_a)
-        self.period_ns = round(params.gains.Ts * 1e9)
+        self.period_ns = round(params.gains.Ts * 1e9) if period_ns is None else period_ns
         self.chunks_computed = 0
         self.chunks_at_once = 0
         self._chunk = self._whole_chunk(0)
@@ -495,7 +503,10 @@ class TaskLaw:
         tau = self._ticks(c)
         self.chunks_computed += 1
         self.chunks_at_once += 1
-        table = self.targets.motions(tau)
+        try:
+            table = _read_only(self.targets.motions(tau))
+        except HilError:  # a time of the chunk has no reference: its ticks are computed alone
+            return _Chunk(c, tau.tolist(), None, None, failed=True)
         return _Chunk(c, tau.tolist(), table, redundancy.reference_rows(table))
 
     def _advance_next(self) -> None:
@@ -511,25 +522,30 @@ class TaskLaw:
             try:
                 next(self._stages)
             except StopIteration as done:
-                self._stages, nxt.table = None, done.value
+                self._stages, nxt.table = None, _read_only(done.value)
+            except HilError:  # as in `_whole_chunk`: its ticks will be computed alone
+                self._stages, nxt.failed = None, True
         elif nxt.rows is None and nxt.table is not None:
             nxt.rows = redundancy.reference_rows(nxt.table)
             self.chunks_computed += 1
 
     def _chunk_of(self, tau_s: float) -> tuple[_Chunk, int] | None:
-        """The chunk holding tick ``tau_s`` and its row (None: ``tau_s`` is no tick time)."""
+        """The chunk holding tick ``tau_s`` and its row (None: ``tau_s`` is no tick time, or
+        its chunk could not be computed as a whole: compute it alone)."""
+        if not math.isfinite(tau_s):
+            raise KinematicsError(f"tau: must be finite, got {tau_s!r}")
         k = round(tau_s * 1e9 / self.period_ns)
         if k * self.period_ns / 1e9 != tau_s:
             return None
         c, i = divmod(k, MOTION_CHUNK)
         if c != self._chunk.index:
             nxt = self._next
-            if nxt is not None and nxt.index == c and nxt.rows is not None:
+            if nxt is not None and nxt.index == c and (nxt.rows is not None or nxt.failed):
                 self._chunk, self._next = nxt, None
             else:  # a jump (or the next chunk not ready): compute it now
                 self._chunk = self._whole_chunk(c)
         self._advance_next()
-        return self._chunk, i
+        return None if self._chunk.failed else (self._chunk, i)
 
     def reference(self, tau_s: float) -> LegMotion:
         """The reference motion at ``tau_s`` (the row of its tick, see the class docstring)."""
@@ -555,7 +571,10 @@ class TaskLaw:
         """One tick at scenario time ``tau_s`` on Python floats (`redundancy.step_rows`): the
         new state rows, the ``out`` rows (`law_kernel.OUT_COLUMNS`, ``a_hat`` for ``z3``)
         and the leg references ``y_ref`` (m)."""
-        ref = self.reference_rows(tau_s)
+        try:
+            ref = self.reference_rows(tau_s)
+        except KinematicsError as err:
+            raise KinematicsError(f"task reference at tau = {tau_s:.3f} s: {err}") from err
         new, out = redundancy.step_rows(
             self.params,
             state,
@@ -599,20 +618,62 @@ class TaskLaw:
 @dataclass
 class _Chunk:
     """`MOTION_CHUNK` ticks of `TaskLaw`'s reference from tick ``index * MOTION_CHUNK``: their
-    times, the motions (None while being computed) and the kernel's rows (None until made)."""
+    times, the motions (None while being computed) and the kernel's rows (None until made);
+    ``failed`` when they cannot be computed as a whole (`TaskLaw` then takes each tick alone,
+    so the error comes at the first tick that has no reference, as without chunks)."""
 
     index: int
     tau: list[float]
     table: LegMotion | None
     rows: list[Rows] | None
+    failed: bool = False
+    """A time of the chunk has no reference (outside the workspace, a singular pose)."""
+
+
+def _read_only(table: LegMotion) -> LegMotion:
+    """``table`` with its arrays made read-only (its rows are handed out as views)."""
+    for name in LegMotion.__dataclass_fields__:
+        getattr(table, name).setflags(write=False)
+    return table
+
+
+def check_reference(task: TaskSpace, geom: Geometry, duration_s: float, period_ns: int) -> None:
+    """Raise `ConfigError` if the orientation reference leaves the workspace within the run.
+
+    Every tick ``tau = k period`` of ``[0, duration_s]``, with the difference points
+    ``tau + k h`` the leg targets need (`LegTargets.motions`), in blocks of `CHECK_BLOCK`
+    ticks: a scenario whose amplitude is too large fails before anything moves, with the
+    first time and axis outside, instead of in the middle of the run.
+    """
+    n_ticks = int(duration_s * 1e9) // period_ns + 1
+    lim = np.asarray(geom.rpy_limit_rad) * (1.0 + 1e-12)  # as `hil.kinematics` checks
+    for start in range(0, n_ticks, CHECK_BLOCK):
+        ticks = np.arange(start, min(start + CHECK_BLOCK, n_ticks), dtype=np.int64)
+        t = (ticks * period_ns / 1e9)[:, None] + _FD_OFFSETS * FD_STEP_S
+        rpy = task.reference.evaluate(t)[0]
+        outside = np.abs(rpy) > lim
+        if np.any(outside):
+            i, j, axis = (int(v) for v in np.argwhere(outside)[0])
+            raise ConfigError(
+                f"task reference: {AXES[axis]} = {math.degrees(rpy[i, j, axis]):.3f} deg at "
+                f"t = {t[i, j]:.4f} s is outside the workspace +/-"
+                f"{math.degrees(geom.rpy_limit_rad[axis]):.3f} deg (amplitudes, offsets or "
+                f"steps too large)"
+            )
 
 
 def task_controller(
-    rig: RigParams, scenario: Scenario, params: ControllerParams
+    rig: RigParams, scenario: Scenario, params: ControllerParams, period_ns: int | None = None
 ) -> tuple[TaskLaw | None, OrientationTracker | None]:
-    """The controller node's task-space law and orientation tracker (None, None: per-leg)."""
+    """The controller node's task-space law and orientation tracker (None, None: per-leg).
+
+    The reference is checked against the workspace over the scenario's duration first
+    (`check_reference`). ``period_ns``: the node's period (default: the design's ``Ts``).
+    """
     if scenario.task is None:
         return None, None
     geom = Geometry.from_params(rig.geometry)
-    law_ = TaskLaw(scenario.task, geom, params, command_lead_s(rig, params))
+    period = round(params.gains.Ts * 1e9) if period_ns is None else period_ns
+    check_reference(scenario.task, geom, scenario.duration_s, period)
+    law_ = TaskLaw(scenario.task, geom, params, command_lead_s(rig, params), period)
     return law_, OrientationTracker(scenario.task, geom)

@@ -364,3 +364,25 @@ def test_bad_statics_inputs() -> None:
 def test_bad_geometry_is_a_config_error(change: dict[str, object], needle: str) -> None:
     with pytest.raises(ConfigError, match=needle):
         dataclasses.replace(GEOM, **change)  # type: ignore[arg-type]
+
+
+def test_near_singular_stacks_are_decided_by_the_svd() -> None:
+    """A rank-2 J_w whose rounded Gram determinant is not 0 (the bound of cond then says
+    ~4e8) is singular for the statics, at any scale; a finite cond_max is required."""
+    from controller.redundancy import leg_space_inertia
+    from hil.errors import DesignError
+
+    J = 0.7 * np.array([[1.0, 2, 3], [4, 5, 6], [7, 8, 9], [2, 1, 0]])  # rank 2
+    assert np.isfinite(leg_statics(J)[2])  # the bound alone would let it through
+    for scale in (1.0, 0.01, 1e-60, 1e60):
+        with pytest.raises(DesignError, match="singular"):
+            leg_space_inertia(J * scale, np.eye(3))
+    # scaling by a power of two inside leg_statics is exact: the same bits at any scale
+    Jw = jacobian_omega(GEOM, _random_poses(3))
+    for got, want in zip(leg_statics(Jw * 2.0**-70), leg_statics(Jw), strict=True):
+        scale = 2.0**70 if got.ndim == 3 else 1.0  # J_pinv scales back; n and the bound not
+        np.testing.assert_array_equal(got / scale, want)
+    with pytest.raises(ConfigError, match="cond_max: must be finite"):
+        dataclasses.replace(GEOM, cond_max=math.inf)
+    with pytest.raises(KinematicsError, match="rank-deficient"):
+        null_vector([[1.0, 0.0, 0.0]] * 4)

@@ -3,15 +3,17 @@ and the coupled plant over CAN in lockstep."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from controller.law import initial_rows
 from controller.redundancy import LegMotion
 from hil.config import load_rig
-from hil.errors import ConfigError
+from hil.errors import ConfigError, KinematicsError
 from hil.kinematics import Geometry, internal_force, leg_strokes
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.recorder import MemoryRecorder
@@ -25,7 +27,9 @@ from hil.taskspace import (
     OrientationReference,
     TaskLaw,
     TaskSpace,
+    check_reference,
     inverse_dynamics,
+    task_controller,
     tilt_task,
 )
 from plant_emulator.platform import CoupledPlant, PlatformParams
@@ -177,8 +181,68 @@ def test_task_law_reference_rows_depend_on_the_tick_only() -> None:
         single = law_.targets.motion(k * period / 1e9)
         for f in ("y", "F", "M_inv", "M_leg", "n"):
             np.testing.assert_allclose(getattr(single, f), getattr(rows[k], f), rtol=1e-12)
+    # a time off the ticks is computed alone: no chunk is computed or replaced for it
+    before = (law_.chunks_computed, law_.chunks_at_once)
     off = 0.0123456
-    assert _same(law_.reference(off), law_.targets.motion(off))
+    np.testing.assert_allclose(law_.reference(off).y, leg_strokes(GEOM, _rpy(off)), rtol=1e-12)
+    assert (law_.chunks_computed, law_.chunks_at_once) == before
+    # negative times (a scenario time before RUNNING) are ticks like the others
+    neg = [jumps.reference(-k * period / 1e9) for k in (1, MOTION_CHUNK + 1)]
+    assert _same(neg[0], _task_law().reference(-period / 1e9))
+    assert neg[1].y.shape == (4,)
+    with pytest.raises(KinematicsError, match="tau: must be finite"):
+        law_.reference(float("nan"))
+    with pytest.raises(ValueError, match="read-only"):
+        rows[3].y[0] = 1.0  # the rows are views into the chunk: a replay must see the same
+
+
+def _rpy(t: float) -> np.ndarray:
+    return tilt_task().reference.evaluate(t)[0]
+
+
+def _edge_law(amplitude_deg: float) -> TaskLaw:
+    """A roll sine whose peak is ``amplitude_deg`` (the workspace ends at 15 deg)."""
+    task = TaskSpace(
+        reference=OrientationReference(
+            sines=(
+                AxisSine(amplitude_rad=math.radians(amplitude_deg), frequency_hz=0.05),
+                AxisSine(),
+                AxisSine(),
+            )
+        )
+    )
+    params = design(NodeConfig(), RIG, load_scenario("tilt"))
+    return TaskLaw(task, GEOM, params, lead_s=0.005)
+
+
+def test_a_chunk_past_the_workspace_does_not_fail_the_ticks_before_it() -> None:
+    """Roll 17.1887 deg sin(2 pi 0.05 t) leaves the 15 deg workspace at t = 3.3770 s: every
+    tick whose difference points stay inside has its reference, in order and by jumps, and
+    the first that does not raises a one-line error with its time."""
+    law_ = _edge_law(17.1887)
+    period = law_.period_ns
+    last_ok = int((3.3770 - 0.002) * 1e9) // period  # tau + 2 h still inside
+    rows = [law_.reference_rows(k * period / 1e9) for k in range(last_ok + 1)]
+    assert len(rows) == last_ok + 1
+    alone = _edge_law(17.1887)
+    for k in (last_ok, last_ok - MOTION_CHUNK, 5):
+        assert alone.reference_rows(k * period / 1e9) == rows[k]
+    rows_a = initial_rows(4, law_.params)
+    zero = [0.0] * 4
+    with pytest.raises(KinematicsError, match=r"task reference at tau = 3\.3[67]\d s: rpy: roll"):
+        for k in range(last_ok + 1, last_ok + 4):
+            law_.step_rows(rows_a, zero, zero, [7e6] * 4, [7e6] * 4, k * period / 1e9)
+
+
+def test_check_reference_refuses_a_reference_outside_the_workspace() -> None:
+    law_ = _edge_law(17.1887)
+    check_reference(law_.task, GEOM, 3.35, law_.period_ns)  # inside until 3.377 s
+    with pytest.raises(ConfigError, match=r"roll = 15\.00\d deg at t = 3\.37\d+ s is outside"):
+        check_reference(law_.task, GEOM, 3.6, law_.period_ns)
+    scenario = dataclasses.replace(load_scenario("tilt"), task=law_.task, duration_s=10.0)
+    params = design(NodeConfig(), RIG, load_scenario("tilt"))
+    with pytest.raises(ConfigError, match="outside the workspace"):
+        task_controller(RIG, scenario, params)
 
 
 def test_motion_table_rows_are_the_motions_at_their_times() -> None:
