@@ -77,7 +77,9 @@ class ScenarioSection:
     """Which reference the controller follows."""
 
     name: str = "paper"
-    duration: float = quantity("s", "-", "run length", default=40.0)
+    duration: float | None = quantity(
+        "s", "-", "run length; none: the scenario's own (40 s for the built-ins)", optional=True
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

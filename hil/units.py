@@ -37,6 +37,7 @@ def quantity(
     *,
     check: Check = POSITIVE,
     default: float | None = None,
+    optional: bool = False,
 ) -> Any:
     """Declare a physical configuration value.
 
@@ -52,8 +53,12 @@ def quantity(
         Predicate the SI value must satisfy.
     default : float, optional
         Value used when the file omits the key.
+    optional : bool
+        With no ``default``: the key may be omitted, and the value is then None.
     """
     meta = {"unit": unit, "symbol": symbol, "source": source, "check": check}
+    if optional:
+        return dataclasses.field(default=default, metadata=meta)
     if default is None:
         return dataclasses.field(metadata=meta)
     return dataclasses.field(default=default, metadata=meta)

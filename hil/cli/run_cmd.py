@@ -51,7 +51,9 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     p.set_defaults(func=_run)
 
 
-def _node_argv(kind: str, args: argparse.Namespace, cfg: NodeConfig) -> list[str]:
+def _node_argv(
+    kind: str, args: argparse.Namespace, cfg: NodeConfig, duration_s: float
+) -> list[str]:
     argv = [
         sys.executable,
         "-m",
@@ -66,7 +68,7 @@ def _node_argv(kind: str, args: argparse.Namespace, cfg: NodeConfig) -> list[str
         "--rate",
         f"{cfg.loop.rate:g}",
         "--duration",
-        f"{cfg.scenario.duration:g}",
+        f"{duration_s:g}",
         "--scenario",
         cfg.scenario.name,
         "--out",
@@ -138,8 +140,8 @@ def _run(args: argparse.Namespace) -> int:
         sup = Supervisor(
             [
                 # the controller first: it listens before the emulator's first frames
-                ("controller", _node_argv("controller", args, cfg)),
-                ("emulator", _node_argv("emulator", args, cfg)),
+                ("controller", _node_argv("controller", args, cfg, scenario.duration_s)),
+                ("emulator", _node_argv("emulator", args, cfg, scenario.duration_s)),
             ],
             primary="controller",
         )
@@ -155,7 +157,7 @@ def _run(args: argparse.Namespace) -> int:
         "logged": cfg.log.enabled,
         "mode": cfg.loop.mode,
         "rate_hz": cfg.loop.rate,
-        "duration_s": cfg.scenario.duration,
+        "duration_s": scenario.duration_s,
         **result,
     }
     (Path(out) / "summary.json").write_text(json.dumps(summary, indent=2))

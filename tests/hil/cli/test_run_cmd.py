@@ -107,3 +107,27 @@ def test_real_time_summary_says_how_close_the_overruns_came_to_the_budget(
     assert "overruns 7 (since start, budget 50);" in render(summary, tmp_path)
     summary["controller"]["loop"]["overruns"] = 0
     assert "overruns 0;" in render(summary, tmp_path)
+
+
+def test_a_scenario_file_runs_for_its_own_duration_unless_told_otherwise(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`duration` in a scenario file is the run length; `--duration` and a config's
+    `[scenario] duration` override it (in that order)."""
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(
+        'name = "short"\nduration = "0.3 s"\n[default]\n'
+        'reference = { amplitude = "0.1 m", frequency = "0.1 Hz" }\n'
+        'load = { amplitude = "0 N", frequency = "0.1 Hz" }\n'
+    )
+    config = tmp_path / "node.toml"
+    config.write_text('[scenario]\nduration = "0.4 s"\n')
+    base = ["run", "--scenario", str(scenario), "--bus", "virtual", "--no-log", "--json"]
+    cases = [([], 0.3), (["--duration", "0.2"], 0.2), (["--config", str(config)], 0.4)]
+    for extra, want in cases:
+        assert main([*base, *extra, "--out", str(tmp_path / "out")]) == 0
+        summary = json.loads(capsys.readouterr().out)
+        assert summary["duration_s"] == pytest.approx(want)
+        assert summary["controller"]["law_calls"] == round(want * 500)
+    assert main([*base, "--config", str(config), "--duration", "0.2", "--out", str(tmp_path)]) == 0
+    assert json.loads(capsys.readouterr().out)["duration_s"] == pytest.approx(0.2)
