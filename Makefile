@@ -39,6 +39,7 @@ bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_codec.py --functions
 	$(PY) benchmarks/bench_cycle.py
 	$(PY) benchmarks/bench_cycle.py --freeze-gc
+	$(PY) benchmarks/bench_cycle.py --freeze-gc --scenario tilt --duration 10
 	$(PY) benchmarks/bench_jitter.py --duration $(BENCH_JITTER_S) --freeze-gc
 	$(PY) benchmarks/bench_emulator.py
 	$(PY) benchmarks/bench_scenario.py
