@@ -36,6 +36,7 @@ from hil.can.database import load_bus
 from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
+from hil.errors import HilError
 from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
 from hil.nodeconfig import NodeConfig, check_overrun_limits
 from hil.runtime.overruns import OverrunWindow
@@ -346,7 +347,13 @@ class ControllerNode:
         self.mode, self.fault = mode, fault
         self.reset_requested = False
         if self.mode is Mode.RUNNING:
-            self._control(t_ns)
+            try:
+                self._control(t_ns)
+            except HilError as err:  # the law has no answer (no reference, a singular pose)
+                self._detail_now = f"control law: {err}"
+                self._on_transition(t_ns, Mode.FAULT, Fault.INTERNAL)
+                self.mode, self.fault, mode_changed = Mode.FAULT, Fault.INTERNAL, True
+                self._u = [0.0] * self.n
         else:
             self._u = [0.0] * self.n
         if outputs_enabled(self.mode):

@@ -33,7 +33,8 @@ CYCLE_OVERRUN           9     more than ``overrun_budget`` missed deadlines with
                               the last ``overrun_window`` of schedule time (0:
                               since start; `hil.runtime.overruns`)
 INTERNAL                10    a non-finite measurement, command or previous         node,
-                              command                                               `check`
+                              command; the control law raising a `HilError` (a      `check`
+                              task reference with no answer, a singular pose)
 ======================  ====  ====================================================  =========
 
 .. [1] from the validity the parsers output (`hil.can.parser.Parser`).

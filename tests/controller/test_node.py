@@ -7,6 +7,7 @@ bookkeeping that the cycle now does on lists instead of arrays.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -212,3 +213,50 @@ def test_a_window_the_budget_can_never_exceed_is_refused(window_s: float, messag
     finally:
         close_all(buses.values())
     assert "\n" not in str(err.value)
+
+
+def test_a_control_law_error_latches_a_fault_with_the_valves_safe() -> None:
+    """The task law raising a HilError (here: a reference that has no answer at one tick) is
+    a latched FAULT INTERNAL naming it, with the valves disabled, not an exception."""
+    from hil.errors import KinematicsError
+
+    net = MemoryNetwork()
+    scenario = load_scenario("tilt", RIG.n_legs, 2.0)
+    rec = MemoryRecorder()
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(
+        RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG, scenario), rec
+    )
+    assert ctl.targets is not None
+    real = ctl.targets.step_rows
+
+    def failing(*args: object) -> object:
+        if ctl.law_calls >= 20:
+            raise KinematicsError("rpy: roll = 15.002 deg is outside the workspace")
+        return real(*args)  # type: ignore[arg-type]
+
+    ctl.targets.step_rows = failing  # type: ignore[method-assign,assignment]
+    try:
+        for k in range(120):
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * PERIOD, 0.01)
+                node.cycle(k, k * PERIOD)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.INTERNAL)
+    assert "control law: rpy: roll" in ctl.fault_detail
+    assert ctl.law_calls == 20
+    assert any("FAULT (INTERNAL: control law" in e[3] for e in rec.events)
+    db = ctl.db["valves"]
+    cmds: list[Any] = [
+        db.decode_message(m.arbitration_id, bytes(m.data), decode_choices=False)
+        for bus, m, _t, tx in rec.frames
+        if tx
+        and bus == "valves"
+        and db.get_message_by_frame_id(m.arbitration_id).name != "CTRL_HEARTBEAT"
+    ]
+    assert any(v["Enable"] == 1 and v["SpoolSetpoint"] != 0.0 for v in cmds)  # RUNNING before
+    for values in cmds[-4:]:  # the last cycle's four valve commands: spool 0, disabled
+        assert values["SpoolSetpoint"] == 0.0 and values["Enable"] == 0
