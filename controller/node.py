@@ -347,10 +347,9 @@ class ControllerNode:
         self.mode, self.fault = mode, fault
         self.reset_requested = False
         if self.mode is Mode.RUNNING:
-            try:
-                self._control(t_ns)
-            except HilError as err:  # the law has no answer (no reference, a singular pose)
-                self._detail_now = f"control law: {err}"
+            detail = self._control(t_ns)
+            if detail:  # the law had no answer: a latched fault, the valves safe
+                self._detail_now = detail
                 self._on_transition(t_ns, Mode.FAULT, Fault.INTERNAL)
                 self.mode, self.fault, mode_changed = Mode.FAULT, Fault.INTERNAL, True
                 self._u = [0.0] * self.n
@@ -358,6 +357,8 @@ class ControllerNode:
             self._u = [0.0] * self.n
         if outputs_enabled(self.mode):
             self._supervise(t_ns)
+        else:  # what the rate limit starts from when the outputs are enabled again
+            self._u_sent = [0.0] * self.n
         if self.mode is Mode.SAFE or (self.mode is Mode.FAULT and inputs.finished):
             self.safe_cycles += 1
         if not self.listen_only:
@@ -493,23 +494,42 @@ class ControllerNode:
         self.transitions.append((t_ns / 1e9, mode.name, fault.name))
         self.rec.event(t_ns, level, "state", text)
 
-    def _control(self, t_ns: int) -> None:
-        """The control law at scenario time ``tau`` (s since RUNNING began)."""
+    def _control(self, t_ns: int) -> str | None:
+        """The control law at scenario time ``tau`` (s since RUNNING began).
+
+        Returns None, or what went wrong when the law had no answer (a task reference without
+        one, a singular pose, any error of the law): the cycle then faults (`Fault.INTERNAL`)
+        instead of the node ending with the valves where they were.
+        """
         assert self.t_run_ns is not None
         t_s = t_ns / 1e9
         tau = (t_ns - self.t_run_ns) / 1e9
         rows = self._rows
-        if self.targets is not None:  # the coupled law (z3 is its model's acceleration)
-            self._rows, out, y_ref = self.targets.step_rows(
-                rows, self._y, self._ydot, self._p1, self._p2, tau
-            )
-        else:
-            y_ref = [f(tau) for f in self._ref_at]
-            F_hat = [f(tau) for f in self._load_at]
-            dF_hat = [f(tau) for f in self._load_rate_at]
-            self._rows, out = law.step_rows(
-                self.params, rows, self._y, self._ydot, self._p1, self._p2, y_ref, F_hat, dF_hat
-            )
+        try:
+            if self.targets is not None:  # the coupled law (z3 is its model's acceleration)
+                new_rows, out, y_ref = self.targets.step_rows(
+                    rows, self._y, self._ydot, self._p1, self._p2, tau
+                )
+            else:
+                y_ref = [f(tau) for f in self._ref_at]
+                F_hat = [f(tau) for f in self._load_at]
+                dF_hat = [f(tau) for f in self._load_rate_at]
+                new_rows, out = law.step_rows(
+                    self.params,
+                    rows,
+                    self._y,
+                    self._ydot,
+                    self._p1,
+                    self._p2,
+                    y_ref,
+                    F_hat,
+                    dF_hat,
+                )
+        except HilError as err:
+            return f"control law: {err}"
+        except Exception as err:  # a failure of the law is a fault of the node, never a crash
+            return f"control law: {type(err).__name__}: {err}"
+        self._rows = new_rows
         self._law_k += 1
         # out rows: law_kernel.OUT_COLUMNS (u, u_unsat, branch, e, v, y, ydot, z3)
         u = [o[0] for o in out]
@@ -536,6 +556,7 @@ class ControllerNode:
         if self.orientation is not None:
             record.update(self.orientation.record(tau, self.y))
         self.rec.record(STATE_TOPIC, round(t_s * 1e9), record)
+        return None
 
     # -- write ------------------------------------------------------------------------------
     def _send(self, name: str, values: Mapping[str, float], t_ns: int) -> None:

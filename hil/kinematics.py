@@ -635,7 +635,8 @@ def leg_statics(J_w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """
     # each matrix scaled by a power of two near 1 / max|J_w| (exact: the same bits after), so
     # that the Gram matrix's determinant (~|J_w|^6) neither underflows nor overflows
-    k = np.ldexp(1.0, -np.frexp(np.abs(J_w).max(axis=(-2, -1)))[1])[..., None, None]
+    e = np.frexp(np.abs(J_w).max(axis=(-2, -1)))[1]
+    k = np.ldexp(1.0, np.clip(-e, -1000, 1000))[..., None, None]  # no inf for a subnormal J_w
     Js = J_w * k
     J_T = np.swapaxes(Js, -1, -2)
     G = J_T @ Js

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gc
 import json
+import math
 import sys
 import threading
 import time
@@ -27,7 +28,7 @@ from hil.can.database import load_bus, shipped_files
 from hil.can.membus import MemoryNetwork
 from hil.config import DEFAULT_RIG, RigParams, default_rig_bytes, load_rig
 from hil.errors import ConfigError
-from hil.nodeconfig import ROLES, NodeConfig
+from hil.nodeconfig import ROLES, NodeConfig, with_changes
 from hil.runtime.clock import MonotonicClock
 from hil.runtime.loop import LoopStats, close_all, drain, run_lockstep, run_realtime, wait_for
 from hil.runtime.ratekeeper import Ratekeeper
@@ -70,15 +71,19 @@ def open_node_buses(cfg: NodeConfig, node_kind: str) -> dict[str, can.BusABC]:
     return buses
 
 
-def load_inputs(cfg: NodeConfig, duration_s: float | None = None) -> tuple[RigParams, Scenario]:
-    """The rig parameters and the scenario a config names."""
+def load_inputs(
+    cfg: NodeConfig, duration_s: float | None = None
+) -> tuple[NodeConfig, RigParams, Scenario]:
+    """The rig parameters and the scenario a config names, and the config with the run length
+    it resolves to (``scenario.duration``: the scenario's own when the config has none), so
+    that a node's log records the length it ran for."""
     rig = load_rig(cfg.rig or None)
     scenario = load_scenario(
         cfg.scenario.name,
         rig.n_legs,
         duration_s if duration_s is not None else cfg.scenario.duration,
     )
-    return rig, scenario
+    return with_changes(cfg, scenario={"duration": scenario.duration_s}), rig, scenario
 
 
 def design(
@@ -407,6 +412,6 @@ def apply_and_report(cfg: NodeConfig, rec: Recorder) -> list[dict[str, Any]]:
 
 
 def check_duration(duration: float | None) -> None:
-    """Reject a non-positive ``--duration``."""
-    if duration is not None and not duration > 0:
-        raise ConfigError(f"--duration: must be > 0 s, got {duration:g}")
+    """Reject a non-positive or non-finite ``--duration``."""
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"--duration: must be finite and > 0 s, got {duration:g}")

@@ -573,8 +573,8 @@ class TaskLaw:
         and the leg references ``y_ref`` (m)."""
         try:
             ref = self.reference_rows(tau_s)
-        except KinematicsError as err:
-            raise KinematicsError(f"task reference at tau = {tau_s:.3f} s: {err}") from err
+        except HilError as err:
+            raise type(err)(f"task reference at tau = {tau_s:.3f} s: {err}") from err
         new, out = redundancy.step_rows(
             self.params,
             state,
@@ -640,12 +640,16 @@ def _read_only(table: LegMotion) -> LegMotion:
 def check_reference(task: TaskSpace, geom: Geometry, duration_s: float, period_ns: int) -> None:
     """Raise `ConfigError` if the orientation reference leaves the workspace within the run.
 
-    Every tick ``tau = k period`` of ``[0, duration_s]``, with the difference points
-    ``tau + k h`` the leg targets need (`LegTargets.motions`), in blocks of `CHECK_BLOCK`
-    ticks: a scenario whose amplitude is too large fails before anything moves, with the
-    first time and axis outside, instead of in the middle of the run.
+    Every tick the law runs, ``tau = k period < duration_s`` (the controller node's count),
+    with the difference points ``tau + k h`` the leg targets need (`LegTargets.motions`),
+    in blocks of `CHECK_BLOCK` ticks: a scenario whose amplitude is too large fails before
+    anything moves, with the first time and axis outside, instead of in the middle of the
+    run. It checks the ``rpy`` limits only; a singular pose inside them (not in the rig's
+    default geometry, whose ``cond(J_w)`` stays below 23 there) faults the run when it comes
+    (`controller.node`, `Fault.INTERNAL`). Cost: ~15 ms for a 40 s run, ~1.1 s for 2.4 h
+    (measured), linear in the duration.
     """
-    n_ticks = int(duration_s * 1e9) // period_ns + 1
+    n_ticks = -(-round(duration_s * 1e9) // period_ns)  # ceil: the ticks with k P < duration
     lim = np.asarray(geom.rpy_limit_rad) * (1.0 + 1e-12)  # as `hil.kinematics` checks
     for start in range(0, n_ticks, CHECK_BLOCK):
         ticks = np.arange(start, min(start + CHECK_BLOCK, n_ticks), dtype=np.int64)

@@ -31,7 +31,7 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
 
 def _run(args: argparse.Namespace) -> int:
     cfg = node_config(args)
-    rig, scenario = load_inputs(cfg)
+    cfg, rig, scenario = load_inputs(cfg)
     params = design(cfg, rig, scenario)
 
     def make(rig: RigParams, rec: Recorder) -> ControllerNode:

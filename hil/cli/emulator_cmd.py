@@ -34,7 +34,7 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
 
 def _run(args: argparse.Namespace) -> int:
     cfg = node_config(args)
-    rig, scenario = load_inputs(cfg)
+    cfg, rig, scenario = load_inputs(cfg)
     faults = FaultPlan.parse(args.fault)
 
     def make(rig: RigParams, rec: Recorder) -> EmulatorNode:

@@ -7,6 +7,7 @@ given on the command line overrides the matching key of the file.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 from pathlib import Path
@@ -84,8 +85,8 @@ def node_config(args: argparse.Namespace) -> NodeConfig:
     if args.scenario:
         scenario["name"] = args.scenario
     if args.duration is not None:
-        if not args.duration > 0:
-            raise ConfigError(f"--duration: must be > 0 s, got {args.duration:g}")
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise ConfigError(f"--duration: must be finite and > 0 s, got {args.duration:g}")
         scenario["duration"] = args.duration
     changes: dict[str, Any] = {"loop": loop, "scenario": scenario}
     if args.bus and args.bus != "virtual":

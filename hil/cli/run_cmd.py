@@ -66,9 +66,9 @@ def _node_argv(
         "--mode",
         cfg.loop.mode,
         "--rate",
-        f"{cfg.loop.rate:g}",
+        repr(cfg.loop.rate),
         "--duration",
-        f"{duration_s:g}",
+        repr(duration_s),
         "--scenario",
         cfg.scenario.name,
         "--out",
@@ -97,7 +97,7 @@ def _run(args: argparse.Namespace) -> int:
     out = out_dir(cfg)
     embedded = cfg.buses.valves.interface == "virtual"
     faults = FaultPlan.parse(args.fault)  # bad specs fail here, before anything starts
-    rig, scenario = load_inputs(cfg)
+    cfg, rig, scenario = load_inputs(cfg)
     t0 = time.monotonic()
     if embedded:
         print(

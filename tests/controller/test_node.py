@@ -216,8 +216,9 @@ def test_a_window_the_budget_can_never_exceed_is_refused(window_s: float, messag
 
 
 def test_a_control_law_error_latches_a_fault_with_the_valves_safe() -> None:
-    """The task law raising a HilError (here: a reference that has no answer at one tick) is
-    a latched FAULT INTERNAL naming it, with the valves disabled, not an exception."""
+    """The task law raising (here: a reference with no answer at law call 20) is a latched
+    FAULT INTERNAL naming it: announced by the heartbeat in that cycle, the valves disabled at
+    spool 0, one event; after a reset the outputs start again from spool 0."""
     from hil.errors import KinematicsError
 
     net = MemoryNetwork()
@@ -229,34 +230,49 @@ def test_a_control_law_error_latches_a_fault_with_the_valves_safe() -> None:
     )
     assert ctl.targets is not None
     real = ctl.targets.step_rows
+    raised: list[bool] = []
 
     def failing(*args: object) -> object:
-        if ctl.law_calls >= 20:
+        if ctl.law_calls == 20 and not raised:
+            raised.append(True)
             raise KinematicsError("rpy: roll = 15.002 deg is outside the workspace")
         return real(*args)  # type: ignore[arg-type]
 
     ctl.targets.step_rows = failing  # type: ignore[method-assign,assignment]
+    db = ctl.db["valves"]
+    modes, fault_k = [], None
     try:
-        for k in range(120):
+        for k in range(160):
+            if k == 100:
+                ctl.reset_requested = True
             for node in (emu, ctl):
                 exp = node.expected(k)
                 if exp:
                     wait_for(node, exp, k * PERIOD, 0.01)
                 node.cycle(k, k * PERIOD)
+            modes.append(ctl.mode)
+            if ctl.mode is Mode.FAULT and fault_k is None:
+                fault_k = k
+                assert (ctl.fault, ctl.law_calls) == (Fault.INTERNAL, 20)
+                assert "control law: rpy: roll" in ctl.fault_detail
+                ctl._u_sent = [40.0] * RIG.n_legs  # as if the last command had been 40 %
     finally:
         close_all([*emu.buses.values(), *ctl.buses.values()])
-    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.INTERNAL)
-    assert "control law: rpy: roll" in ctl.fault_detail
-    assert ctl.law_calls == 20
-    assert any("FAULT (INTERNAL: control law" in e[3] for e in rec.events)
-    db = ctl.db["valves"]
-    cmds: list[Any] = [
-        db.decode_message(m.arbitration_id, bytes(m.data), decode_choices=False)
-        for bus, m, _t, tx in rec.frames
-        if tx
-        and bus == "valves"
-        and db.get_message_by_frame_id(m.arbitration_id).name != "CTRL_HEARTBEAT"
-    ]
-    assert any(v["Enable"] == 1 and v["SpoolSetpoint"] != 0.0 for v in cmds)  # RUNNING before
-    for values in cmds[-4:]:  # the last cycle's four valve commands: spool 0, disabled
-        assert values["SpoolSetpoint"] == 0.0 and values["Enable"] == 0
+    assert fault_k is not None and modes[fault_k + 1 : 100] == [Mode.FAULT] * (99 - fault_k)
+    sent: dict[int, list[dict[str, Any]]] = {}
+    for bus, m, t_ns, tx in rec.frames:
+        if tx and bus == "valves":
+            name = db.get_message_by_frame_id(m.arbitration_id).name
+            values: Any = db.decode_message(m.arbitration_id, bytes(m.data), decode_choices=False)
+            sent.setdefault(t_ns // PERIOD, []).append({"name": name, **values})
+    at_fault = sent[fault_k]  # the heartbeat first, announcing the fault, then safe commands
+    assert at_fault[0]["name"] == "CTRL_HEARTBEAT"
+    assert (at_fault[0]["State"], at_fault[0]["FaultCode"]) == (Mode.FAULT, Fault.INTERNAL)
+    cmds = [v for v in at_fault if v["name"].startswith("VALVE_CMD")]
+    assert len(cmds) == 4 and all(v["Enable"] == 0 and v["SpoolSetpoint"] == 0 for v in cmds)
+    assert sum("FAULT (INTERNAL: control law" in e[3] for e in rec.events) == 1
+    assert any(v.get("Enable") == 1 and v["SpoolSetpoint"] != 0 for v in sent[fault_k - 1])
+    # reset: the first enabled commands start from spool 0, not from the stale 40 %
+    first = next(k for k in range(101, 160) if any(v.get("Enable") == 1 for v in sent[k]))
+    assert modes[first] in (Mode.READY, Mode.RUNNING) and ctl.mode is Mode.RUNNING
+    assert all(abs(v["SpoolSetpoint"]) < 1.0 for v in sent[first] if v.get("Enable") == 1)

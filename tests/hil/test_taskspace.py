@@ -256,3 +256,35 @@ def test_motion_table_rows_are_the_motions_at_their_times() -> None:
         np.testing.assert_allclose(table.at(i).yd, one.yd, rtol=1e-9)
     with pytest.raises(ConfigError, match="1-d"):
         tg.motions(np.zeros((2, 2)))
+
+
+def test_check_reference_counts_the_ticks_the_law_runs() -> None:
+    """At the boundary: the first tick whose difference points leave the workspace is in a
+    run of ``k0 P + P/4`` but not of ``k0 P`` (the node runs ticks ``k P < duration``)."""
+    law_ = _edge_law(17.1887)
+    P = law_.period_ns
+    lim = GEOM.rpy_limit_rad[0] * (1 + 1e-12)
+    k0 = next(
+        k
+        for k in range(1500, 2000)
+        if any(abs(float(_edge_rpy(k * P / 1e9 + j * 1e-3))) > lim for j in (-2, -1, 0, 1, 2))
+    )
+    for duration_ns, ok in ((k0 * P, True), (k0 * P - P // 4, True), (k0 * P + P // 4, False)):
+        if ok:
+            check_reference(law_.task, GEOM, duration_ns / 1e9, P)
+        else:
+            with pytest.raises(ConfigError, match="outside the workspace"):
+                check_reference(law_.task, GEOM, duration_ns / 1e9, P)
+    # a step past the first block (5000 ticks, 10 s) is seen there
+    late = TaskSpace(
+        reference=OrientationReference(
+            steps=(JerkLimitedStep(axis=0, amplitude_rad=math.radians(16), start_s=10.5),)
+        )
+    )
+    check_reference(late, GEOM, 10.5, P)
+    with pytest.raises(ConfigError, match=r"at t = 12\.1\d+ s"):
+        check_reference(late, GEOM, 14.0, P)
+
+
+def _edge_rpy(t: float) -> float:
+    return math.radians(17.1887) * math.sin(2 * math.pi * 0.05 * t)

@@ -131,3 +131,32 @@ def test_a_scenario_file_runs_for_its_own_duration_unless_told_otherwise(
         assert summary["controller"]["law_calls"] == round(want * 500)
     assert main([*base, "--config", str(config), "--duration", "0.2", "--out", str(tmp_path)]) == 0
     assert json.loads(capsys.readouterr().out)["duration_s"] == pytest.approx(0.2)
+
+
+def test_the_resolved_duration_is_logged_and_passed_on_exactly(tmp_path: Path) -> None:
+    """The log records the length the run had (a replay must not take it from a scenario
+    file that may have changed since), and `hil run` hands its node processes the exact
+    float."""
+    import argparse
+
+    from hil.cli.run_cmd import _node_argv
+    from hil.logs.process_replay import recorded_config
+    from hil.logs.reader import open_log
+    from hil.nodeconfig import NodeConfig
+
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(
+        'name = "short"\nduration = "0.3 s"\n[default]\n'
+        'reference = { amplitude = "0.1 m", frequency = "0.1 Hz" }\n'
+        'load = { amplitude = "0 N", frequency = "0.1 Hz" }\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", "--scenario", str(scenario), "--bus", "virtual", "--out", str(out)]) == 0
+    with open_log(out / "controller.mcap") as log:
+        cfg, _rig = recorded_config(log)
+    assert cfg.scenario.duration == pytest.approx(0.3)
+    ns = argparse.Namespace(config=None, rig=None, fault=[])
+    argv = _node_argv("controller", ns, NodeConfig(), 12.3456789)
+    assert argv[argv.index("--duration") + 1] == "12.3456789"
+    assert float(argv[argv.index("--rate") + 1]) == NodeConfig().loop.rate
+    assert main(["run", "--duration", "inf", "--bus", "virtual", "--out", str(out)]) == 1
