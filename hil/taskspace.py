@@ -646,7 +646,7 @@ def check_reference(task: TaskSpace, geom: Geometry, duration_s: float, period_n
     anything moves, with the first time and axis outside, instead of in the middle of the
     run. It checks the ``rpy`` limits only; a singular pose inside them (not in the rig's
     default geometry, whose ``cond(J_w)`` stays below 23 there) faults the run when it comes
-    (`controller.node`, `Fault.INTERNAL`). Cost: ~15 ms for a 40 s run, ~1.1 s for 2.4 h
+    (`controller.node`, `Fault.INTERNAL`). Cost: ~15 ms for a 40 s run, 1.1-1.3 s for 2.4 h
     (measured), linear in the duration.
     """
     n_ticks = -(-round(duration_s * 1e9) // period_ns)  # ceil: the ticks with k P < duration
