@@ -316,10 +316,6 @@ class LegTargets:
         dF = (self._load(tau_s + h) - self._load(tau_s - h)) / (2.0 * h)
         return self.strokes(tau_s), self._load(tau_s), dF
 
-    def _forces(self, tau_s: float) -> FloatArray:
-        rpy, rd, rdd = self.task.reference.evaluate(tau_s)
-        return inverse_dynamics(self.geom, self.task.platform, rpy, rd, rdd, self.task.preload_n)
-
     def motion(self, tau_s: float) -> LegMotion:
         """The reference in leg space for `controller.redundancy.step` at ``tau_s``.
 
