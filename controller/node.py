@@ -241,6 +241,8 @@ class ControllerNode:
         #: The most `overruns_counted` has been (what came closest to the budget).
         self.overruns_counted_max = 0
         self._overruns_logged = 0
+        self._last_step: int | None = None  # the last cycle's step and time (`safe_stop`)
+        self._last_t_ns = 0
 
     # -- the cycle's numbers as arrays (copies), for tests and tools ------------------------
     @property
@@ -321,6 +323,32 @@ class ControllerNode:
         """Done a few cycles after the end of the scenario (SAFE, or FAULT if it latched)."""
         return self.safe_cycles >= SAFE_CYCLES_BEFORE_EXIT
 
+    def safe_stop(self) -> bool:
+        """Leave the valves in the safe state when the loop ends with them enabled.
+
+        The loop of a node told to stop (SIGTERM from systemd or a launcher, Ctrl-C) ends
+        between two cycles, with READY or RUNNING still enabling the valves. This goes to SAFE
+        and writes one more cycle, one period after the last: the heartbeat announcing SAFE
+        and every valve command at spool 0, disabled, so the drivers null their spools on a
+        frame, not only on their watchdog. It is logged as every transition is. A node whose
+        outputs are already off (SAFE, FAULT, before READY, listen-only) sends nothing.
+        Returns True when the frames went out.
+        """
+        if self.listen_only or not outputs_enabled(self.mode) or self._last_step is None:
+            return False
+        step, t_ns = self._last_step + 1, self._last_t_ns + self.period_ns
+        was = self.mode
+        self.mode, self.fault = Mode.SAFE, Fault.NONE
+        self._u = [0.0] * self.n
+        self._u_sent = [0.0] * self.n
+        self._write(step, t_ns, announce=True)  # the frames first: logging may fail
+        self._last_step, self._last_t_ns = step, t_ns
+        self.rec.event(t_ns, "WARNING", "state", "stopped: valves to the safe state")
+        self.mode, self._detail_now = was, ""  # the transition's text names the state left
+        self._on_transition(t_ns, Mode.SAFE, Fault.NONE)
+        self.mode = Mode.SAFE
+        return True
+
     def note_overruns(self, overruns: int) -> None:
         """The loop's overrun count so far (real time); the next `cycle` counts the ones
         within ``limits.overrun_window`` for the safety supervisor's budget."""
@@ -329,6 +357,7 @@ class ControllerNode:
     def cycle(self, step: int, t_ns: int) -> None:
         """Update from the checked inputs, then write the valve commands and heartbeat."""
         t_s = t_ns / 1e9
+        self._last_step, self._last_t_ns = step, t_ns
         self.overruns_counted = self._overrun_window.update(self.overruns, t_ns)
         if self.overruns != self._overruns_logged:  # only when deadlines were missed
             self._overruns_logged = self.overruns

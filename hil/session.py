@@ -240,6 +240,7 @@ def run_embedded(
     recorders: Mapping[str, Recorder] | None = None,
     faults: FaultPlan | None = None,
     progress: Callable[[float], None] | None = None,
+    stop: threading.Event | None = None,
 ) -> dict[str, Any]:
     """Both nodes in this process on in-process buses (`hil.can.membus`).
 
@@ -247,7 +248,9 @@ def run_embedded(
     as the CPU allows); real time serves both nodes from one loop on the monotonic clock's
     absolute deadlines (`_shared_realtime`).
     ``recorders`` maps ``"controller"`` / ``"emulator"`` to each node's log, so an embedded run
-    leaves the same two logs as a two-process one.
+    leaves the same two logs as a two-process one. ``stop`` (a signal's event) ends the loop
+    between two steps; on every way out the controller leaves the valves safe
+    (`ControllerNode.safe_stop`).
     """
     params = design(cfg, rig, scenario)
     net = MemoryNetwork()
@@ -266,17 +269,22 @@ def run_embedded(
             for log in ready_logs(recs.values()):
                 log.event(0, "WARNING", "log", LOG_NOT_READY)
         if cfg.loop.mode == "lockstep":
-            loop = _alternate(emu, ctl, cfg.loop.period_ns, progress, pumps)
+            loop = _alternate(emu, ctl, cfg.loop.period_ns, progress, pumps, stop)
         else:
-            loop = _shared_realtime(emu, ctl, cfg.loop.period_ns, pumps)
+            loop = _shared_realtime(emu, ctl, cfg.loop.period_ns, pumps, stop)
     finally:
         gc.unfreeze()
+        stop_safely(ctl)
         close_all([*emu_buses.values(), *ctl_buses.values()])
     return {"controller": {**ctl.summary(), "loop": loop}, "emulator": emu.summary()}
 
 
 def _shared_realtime(
-    emu: EmulatorNode, ctl: ControllerNode, period_ns: int, idle: Sequence[Callable[[], None]] = ()
+    emu: EmulatorNode,
+    ctl: ControllerNode,
+    period_ns: int,
+    idle: Sequence[Callable[[], None]] = (),
+    stop: threading.Event | None = None,
 ) -> dict[str, Any]:
     """Both nodes in real time in one thread: each deadline, the emulator's cycle, then the
     controller's read -> update -> write.
@@ -298,7 +306,7 @@ def _shared_realtime(
     gc_was_enabled = gc.isenabled()
     gc.disable()  # no collector pass in the loop (the heap is frozen by the caller)
     try:
-        return serve_both(emu, ctl, period_ns, rk, ctl_cycle, idle)
+        return serve_both(emu, ctl, period_ns, rk, ctl_cycle, idle, stop)
     finally:
         if gc_was_enabled:
             gc.enable()
@@ -311,8 +319,10 @@ def serve_both(
     rk: Ratekeeper,
     ctl_cycle: TimingStats,
     idle: Sequence[Callable[[], None]] = (),
+    stop: threading.Event | None = None,
 ) -> dict[str, Any]:
-    """The loop of `_shared_realtime` on ``rk`` until the controller is finished.
+    """The loop of `_shared_realtime` on ``rk`` until the controller is finished (or
+    ``stop`` is set).
 
     Each deadline: the emulator drains its buses and cycles, then the controller (its cycle,
     frames in included, timed into ``ctl_cycle``), then the ``idle`` calls (the logs'
@@ -320,7 +330,8 @@ def serve_both(
     the loop's figures.
     """
     t0 = rk.start()
-    while not ctl.finished():
+    stopped = stop.is_set if stop is not None else bool
+    while not ctl.finished() and not stopped():
         deadline = rk.wait()
         t_ns = deadline - t0
         step = round(t_ns / period_ns)
@@ -365,6 +376,7 @@ def _alternate(
     period_ns: int,
     progress: Callable[[float], None] | None,
     pumps: Sequence[Callable[..., None]] = (),
+    stop: threading.Event | None = None,
 ) -> dict[str, Any]:
     """Lockstep in one thread: each step the emulator's cycle, then the controller's.
 
@@ -375,7 +387,8 @@ def _alternate(
     """
     stats = LoopStats()
     step = 0
-    while not ctl.finished():
+    stopped = stop.is_set if stop is not None else bool
+    while not ctl.finished() and not stopped():
         t_ns = step * period_ns
         for node in (emu, ctl):
             exp = node.expected(step)
@@ -390,6 +403,19 @@ def _alternate(
         if progress is not None and step % 5000 == 0:
             progress(t_ns / 1e9)
     return {"mode": "lockstep", "steps": step, "peer_timeouts": stats.peer_timeouts}
+
+
+def stop_safely(node: object) -> None:
+    """`ControllerNode.safe_stop` on any way out of the loop; a failure is one line on stderr
+    (the valve drivers' watchdog then nulls the spools), never an exception that would keep
+    the log from being closed."""
+    stop = getattr(node, "safe_stop", None)
+    if not callable(stop):
+        return
+    try:
+        stop()
+    except Exception as err:  # shutting down: say it, go on closing the log
+        print(f"error: could not send the safe-state frames: {err}", file=sys.stderr)
 
 
 def print_ready(name: str) -> None:

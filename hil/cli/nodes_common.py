@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
-import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -14,6 +12,7 @@ from hil.config import RigParams
 from hil.nodeconfig import NodeConfig
 from hil.runtime.loop import close_all
 from hil.runtime.recorder import EventEcho, Recorder
+from hil.runtime.signals import StopSignals
 from hil.session import (
     LOG_NOT_READY,
     apply_and_report,
@@ -22,6 +21,7 @@ from hil.session import (
     print_summary,
     ready_logs,
     run_node,
+    stop_safely,
 )
 from plant_emulator.node import EmulatorNode
 
@@ -31,45 +31,42 @@ NodeFactory = Callable[[RigParams, Recorder], ControllerNode | EmulatorNode]
 def serve(
     name: str, cfg: NodeConfig, rig: RigParams, make: NodeFactory, meta: dict[str, str]
 ) -> int:
-    """Open the log, build the node, run its loop until done or SIGINT/SIGTERM, summarise.
+    """Open the log, build the node, run its loop until done or SIGINT/SIGTERM/SIGHUP,
+    summarise.
 
-    The log is closed properly on every way out (normal end, signal, error), so no logged data
-    is lost; the summary goes to stdout and ``<log dir>/<name>-summary.json``.
+    On every way out (normal end, signal, error) the controller leaves the valves safe
+    (`ControllerNode.safe_stop`) and the log is closed properly, so no logged data is lost;
+    the summary goes to stdout and ``<log dir>/<name>-summary.json``.
     """
-    stop = threading.Event()
-
-    def on_signal(signum: int, _frame: object) -> None:
-        stop.set()
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    out = Path(cfg.log.dir)
-    # in real time the loop itself forwards the log to its writer process, in its slack
-    log = open_log(cfg, name, out, cfg.rig or None, meta, pumped=cfg.loop.mode == "realtime")
-    pump = getattr(log, "pump", None)
-    rec = EventEcho(log)
-    node: ControllerNode | EmulatorNode | None = None
-    try:
-        node = make(rig, rec)
-        rt = apply_and_report(cfg, rec)
-        # in real time its writer process starts first, not beside the loop's first cycles
-        if cfg.loop.mode == "realtime" and ready_logs([log], stop=stop):
-            rec.event(0, "WARNING", "log", LOG_NOT_READY)
-        print_ready(name)
-        loop = run_node(node, cfg, stop, [pump] if callable(pump) else [])
-        summary: dict[str, Any] = {
-            **node.summary(),
-            "loop": loop,
-            "realtime": rt,
-            "stopped_by_signal": stop.is_set(),
-        }
-    finally:
-        if node is not None:
-            close_all(node.buses.values())
-        close = getattr(log, "close", None)
-        if callable(close):
-            close()
-        for s, h in old.items():
-            signal.signal(s, h)
+    with StopSignals() as signals:
+        stop = signals.event
+        out = Path(cfg.log.dir)
+        # in real time the loop itself forwards the log to its writer process, in its slack
+        log = open_log(cfg, name, out, cfg.rig or None, meta, pumped=cfg.loop.mode == "realtime")
+        pump = getattr(log, "pump", None)
+        rec = EventEcho(log)
+        node: ControllerNode | EmulatorNode | None = None
+        try:
+            node = make(rig, rec)
+            rt = apply_and_report(cfg, rec)
+            # in real time its writer process starts first, not beside the loop's first cycles
+            if cfg.loop.mode == "realtime" and ready_logs([log], stop=stop):
+                rec.event(0, "WARNING", "log", LOG_NOT_READY)
+            print_ready(name)
+            loop = run_node(node, cfg, stop, [pump] if callable(pump) else [])
+        finally:
+            if node is not None:
+                stop_safely(node)  # the valves safe before the log closes, on every way out
+                close_all(node.buses.values())
+            close = getattr(log, "close", None)
+            if callable(close):
+                close()
+    summary: dict[str, Any] = {
+        **node.summary(),
+        "loop": loop,
+        "realtime": rt,
+        "stopped_by_signal": stop.is_set(),
+    }
     if cfg.log.enabled:
         (out / f"{name}-summary.json").write_text(json.dumps(summary, indent=2))
     print_summary(summary)

@@ -20,6 +20,7 @@ from hil.cli.node_args import add_node_options, host_has_vcan, node_config, out_
 from hil.errors import NodeError
 from hil.nodeconfig import NodeConfig
 from hil.runtime.recorder import NullRecorder, Recorder
+from hil.runtime.signals import StopSignals
 from hil.runtime.supervisor import Supervisor
 from hil.session import apply_and_report, load_inputs, open_log, run_embedded
 from plant_emulator.faults import FaultPlan
@@ -105,37 +106,42 @@ def _run(args: argparse.Namespace) -> int:
             "process on an in-process CAN bus",
             file=sys.stderr,
         )
-        logs: dict[str, Recorder] = {}
-        try:
-            if cfg.log.enabled:
-                for name in ("emulator", "controller"):
-                    logs[name] = open_log(
-                        cfg,
-                        name,
-                        out,
-                        cfg.rig or None,
-                        {"mode": cfg.loop.mode, "embedded": "true"},
-                        pumped=True,  # the loop forwards its logs (`hil.session._alternate`)
-                    )
-            realtime: list[dict[str, Any]] = []
-            if cfg.loop.mode == "realtime":  # [realtime] applies to this process, as to a node's
-                realtime = apply_and_report(cfg, logs.get("controller", NullRecorder()))
-            result = run_embedded(
-                cfg,
-                rig,
-                scenario,
-                logs,
-                faults,
-                progress=_progress if sys.stderr.isatty() else None,
-            )
-            if realtime:
-                result["realtime"] = realtime
-        finally:
-            for log in logs.values():
-                close = getattr(log, "close", None)
-                if callable(close):
-                    close()
-        ok, reason = True, "ok"
+        with StopSignals() as signals:  # a signal ends the loop: valves safe, logs closed
+            logs: dict[str, Recorder] = {}
+            try:
+                if cfg.log.enabled:
+                    for name in ("emulator", "controller"):
+                        logs[name] = open_log(
+                            cfg,
+                            name,
+                            out,
+                            cfg.rig or None,
+                            {"mode": cfg.loop.mode, "embedded": "true"},
+                            pumped=True,  # the loop forwards its logs (`hil.session._alternate`)
+                        )
+                realtime: list[dict[str, Any]] = []
+                if (
+                    cfg.loop.mode == "realtime"
+                ):  # [realtime] applies to this process, as to a node's
+                    realtime = apply_and_report(cfg, logs.get("controller", NullRecorder()))
+                result = run_embedded(
+                    cfg,
+                    rig,
+                    scenario,
+                    logs,
+                    faults,
+                    progress=_progress if sys.stderr.isatty() else None,
+                    stop=signals.event,
+                )
+                if realtime:
+                    result["realtime"] = realtime
+            finally:
+                for log in logs.values():
+                    close = getattr(log, "close", None)
+                    if callable(close):
+                        close()
+        signum = signals.signum
+        ok, reason = signum is None, signals.reason or "ok"
     else:
         sup = Supervisor(
             [
@@ -147,7 +153,7 @@ def _run(args: argparse.Namespace) -> int:
         )
         outcome = sup.run(timeout_s=args.timeout)
         result = {name: c.summary or {} for name, c in outcome.children.items()}
-        ok, reason = outcome.ok, outcome.reason
+        ok, reason, signum = outcome.ok, outcome.reason, outcome.signum
     wall = time.monotonic() - t0
     summary = {
         "ok": ok,
@@ -165,6 +171,9 @@ def _run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(render(summary, out))
+    if signum is not None:  # both nodes were stopped and their logs closed: say so, as 128+N
+        print(f"error: run failed: {reason}", file=sys.stderr)
+        return 128 + signum
     if not ok:
         raise NodeError(f"run failed: {reason}")
     return 0

@@ -4,7 +4,10 @@ A node announces itself on stdout with one line ``HIL-READY <name>`` once its bu
 and ends with one line ``HIL-SUMMARY <json>``. The supervisor never sleeps to synchronise: it
 waits for those lines. If one child dies (non-zero exit, or exit before the others are done),
 the others are stopped cleanly (SIGTERM, then SIGKILL after a grace period) and the run is
-marked failed with the reason.
+marked failed with the reason. The children run in sessions of their own (a Ctrl-C meant for
+the supervisor does not reach them half-way), so the supervisor itself turns SIGINT, SIGTERM
+and SIGHUP into that same clean stop: no node is left running when the supervisor is told to
+go, and each one still closes its log and prints its summary.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
+
+from hil.runtime.signals import StopSignals
 
 READY_PREFIX = "HIL-READY"
 SUMMARY_PREFIX = "HIL-SUMMARY"
@@ -40,11 +45,23 @@ class Child:
 
 @dataclass
 class RunOutcome:
-    """How a supervised run ended."""
+    """How a supervised run ended (``signum``: the signal that stopped it, if one did)."""
 
     ok: bool
     reason: str
     children: dict[str, Child]
+    signum: int | None = None
+
+
+#: How often a supervisor waiting for its children's lines looks at its stop event, s.
+POLL_S = 0.1
+
+
+def _poll(deadline: float | None) -> float:
+    """How long to wait for the next line: `POLL_S`, less near ``deadline``."""
+    if deadline is None:
+        return POLL_S
+    return max(0.01, min(POLL_S, deadline - time.monotonic()))
 
 
 class Supervisor:
@@ -79,6 +96,8 @@ class Supervisor:
         self.grace_s = grace_s
         self.env = env
         self._events: queue.Queue[tuple[str, str | None]] = queue.Queue()
+        self._open_streams: set[str] = set()  # children whose stdout is still open
+        self._stop = threading.Event()  # set by a stop signal (`run`)
 
     def _pump(self, child: Child, stream: IO[str]) -> None:
         for line in stream:
@@ -95,6 +114,7 @@ class Supervisor:
             start_new_session=True,
         )
         assert child.proc.stdout is not None
+        self._open_streams.add(child.name)
         threading.Thread(target=self._pump, args=(child, child.proc.stdout), daemon=True).start()
 
     def _handle(self, name: str, line: str) -> None:
@@ -129,17 +149,32 @@ class Supervisor:
                 c.returncode = c.proc.returncode
 
     def run(self, timeout_s: float | None = None) -> RunOutcome:
-        """Start the children in order and supervise them to the end."""
-        try:
-            return self._run(timeout_s)
-        finally:
-            self.stop_all()
+        """Start the children in order and supervise them to the end.
+
+        From the main thread, a SIGINT, SIGTERM or SIGHUP ends the run as a failure
+        (``signum`` set) once every child was stopped and its last lines were read.
+        """
+        with StopSignals() as signals:
+            self._stop = signals.event
+            try:
+                outcome = self._run(timeout_s)
+                if signals.signum is not None:
+                    self.stop_all()
+                    self._drain(time.monotonic() + self.grace_s)
+                    return RunOutcome(False, signals.reason, self.children, signals.signum)
+                return outcome
+            finally:
+                self.stop_all()
 
     def _wait_ready(self, child: Child, deadline: float) -> str | None:
         while not child.ready:
+            if self._stop.is_set():
+                return "stopped"
             try:
-                name, line = self._events.get(timeout=max(0.01, deadline - time.monotonic()))
+                name, line = self._events.get(timeout=_poll(deadline))
             except queue.Empty:
+                if time.monotonic() < deadline:
+                    continue
                 return f"{child.name} did not become ready within {self.ready_timeout_s:g} s"
             if line is None:
                 proc = self.children[name].proc
@@ -154,12 +189,11 @@ class Supervisor:
             failure = self._wait_ready(child, time.monotonic() + self.ready_timeout_s)
             if failure:
                 return RunOutcome(False, failure, self.children)
-        open_streams = set(self.children)
+        open_streams = self._open_streams
         end = None if timeout_s is None else time.monotonic() + timeout_s
-        while open_streams:
-            wait = 0.5 if end is None else max(0.01, min(0.5, end - time.monotonic()))
+        while open_streams and not self._stop.is_set():
             try:
-                name, line = self._events.get(timeout=wait)
+                name, line = self._events.get(timeout=_poll(end))
             except queue.Empty:
                 if end is not None and time.monotonic() >= end:
                     return RunOutcome(False, f"run exceeded {timeout_s:g} s", self.children)
@@ -178,22 +212,27 @@ class Supervisor:
             if child.summary is None:
                 return RunOutcome(False, f"{name} exited without a summary", self.children)
             if name == self.primary:
-                return self._finish(open_streams)
+                return self._finish()
+        if self._stop.is_set():
+            return RunOutcome(False, "stopped", self.children)
         return RunOutcome(True, "ok", self.children)
 
-    def _finish(self, open_streams: set[str]) -> RunOutcome:
-        """The primary is done: stop the others and collect their last lines and status."""
-        self.stop_all()
-        deadline = time.monotonic() + self.grace_s
-        while open_streams and time.monotonic() < deadline:
+    def _drain(self, deadline: float) -> None:
+        """Read the children's last lines until their streams close or ``deadline`` passes."""
+        while self._open_streams and time.monotonic() < deadline:
             try:
                 name, line = self._events.get(timeout=0.1)
             except queue.Empty:
                 continue
             if line is None:
-                open_streams.discard(name)
+                self._open_streams.discard(name)
             else:
                 self._handle(name, line)
+
+    def _finish(self) -> RunOutcome:
+        """The primary is done: stop the others and collect their last lines and status."""
+        self.stop_all()
+        self._drain(time.monotonic() + self.grace_s)
         for c in self.children.values():
             if c.returncode not in (0, None):
                 return RunOutcome(

@@ -276,3 +276,68 @@ def test_a_control_law_error_latches_a_fault_with_the_valves_safe() -> None:
     first = next(k for k in range(101, 160) if any(v.get("Enable") == 1 for v in sent[k]))
     assert modes[first] in (Mode.READY, Mode.RUNNING) and ctl.mode is Mode.RUNNING
     assert all(abs(v["SpoolSetpoint"]) < 1.0 for v in sent[first] if v.get("Enable") == 1)
+
+
+def _valve_frames(ctl: ControllerNode, rec: MemoryRecorder) -> dict[int, list[dict[str, Any]]]:
+    """What the controller sent on the valves bus, decoded, per cycle."""
+    db = ctl.db["valves"]
+    sent: dict[int, list[dict[str, Any]]] = {}
+    for bus, m, t_ns, tx in rec.frames:
+        if tx and bus == "valves":
+            name = db.get_message_by_frame_id(m.arbitration_id).name
+            values: Any = db.decode_message(m.arbitration_id, bytes(m.data), decode_choices=False)
+            sent.setdefault(t_ns // PERIOD, []).append({"name": name, **values})
+    return sent
+
+
+def test_stopping_a_running_controller_disables_the_valves_on_a_frame() -> None:
+    """A loop told to stop (SIGTERM) ends between two cycles with the valves enabled;
+    `safe_stop` goes to SAFE and writes one more cycle: the heartbeat announcing SAFE, every
+    valve command disabled at spool 0, one period after the last cycle, logged."""
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    rec = MemoryRecorder()
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    try:
+        assert ctl.safe_stop() is False  # before the first cycle: nothing to stop
+        for k in range(60):
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * PERIOD, 0.01)
+                node.cycle(k, k * PERIOD)
+        assert ctl.mode is Mode.RUNNING
+        assert ctl.safe_stop() is True
+        assert (ctl.mode, ctl.fault) == (Mode.SAFE, Fault.NONE)
+        assert ctl.safe_stop() is False  # the valves are off: nothing more to send
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    sent = _valve_frames(ctl, rec)
+    assert max(sent) == 60  # one cycle after the last one (59)
+    assert any(v.get("Enable") == 1 and v["SpoolSetpoint"] != 0 for v in sent[59])
+    last = sent[60]
+    assert last[0]["name"] == "CTRL_HEARTBEAT" and last[0]["State"] == Mode.SAFE
+    cmds = [v for v in last if v["name"].startswith("VALVE_CMD")]
+    assert len(cmds) == 4 and all(v["Enable"] == 0 and v["SpoolSetpoint"] == 0 for v in cmds)
+    assert ctl.transitions[-1] == (60 * PERIOD / 1e9, "SAFE", "NONE")
+    assert any("stopped: valves to the safe state" in e[3] for e in rec.events)
+
+
+def test_stopping_a_listen_only_or_faulted_controller_sends_nothing() -> None:
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    rec = MemoryRecorder()
+    buses = memory_buses(net, "controller")
+    ctl = ControllerNode(RIG, CFG, scenario, buses, design(CFG, RIG), rec, listen_only=True)
+    try:
+        ctl.cycle(0, 0)
+        ctl.mode = Mode.RUNNING  # as if it were: listen-only never transmits
+        assert ctl.safe_stop() is False
+        ctl.listen_only = False
+        ctl.mode, ctl.fault = Mode.FAULT, Fault.SENSOR_TIMEOUT
+        assert ctl.safe_stop() is False  # a fault latched: the valves are already off
+        assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.SENSOR_TIMEOUT)
+    finally:
+        close_all(ctl.buses.values())
+    assert not [f for f in rec.frames if f[3]]  # nothing transmitted

@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 
+from controller.states import Mode
 from hil.cli.main import main
+from hil.logs.reader import open_log
 
 
 def test_run_embedded_writes_summary_and_logs(
@@ -160,3 +166,42 @@ def test_the_resolved_duration_is_logged_and_passed_on_exactly(tmp_path: Path) -
     assert argv[argv.index("--duration") + 1] == "12.3456789"
     assert float(argv[argv.index("--rate") + 1]) == NodeConfig().loop.rate
     assert main(["run", "--duration", "inf", "--bus", "virtual", "--out", str(out)]) == 1
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_an_embedded_run_safe_with_its_logs_complete(
+    tmp_path: Path, sig: int
+) -> None:
+    """`timeout`, systemd or Ctrl-C stop `hil run`: the controller's last frames disable the
+    valves, both logs are closed properly (they open without `hil log recover`), the summary
+    is printed and written, and the exit status says which signal (128 + N)."""
+    argv = ["run", "--bus", "virtual", "--duration", "600", "--out", str(tmp_path)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hil.cli.main", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    growing = tmp_path / "controller.mcap"
+    deadline = time.monotonic() + 120
+    while not (growing.exists() and growing.stat().st_size > 200_000):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    name = signal.Signals(sig).name
+    assert proc.returncode == 128 + sig, err
+    assert f"error: run failed: stopped by {name}" in err
+    assert "Traceback" not in err
+    assert f"run: FAILED: stopped by {name}" in out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert (summary["ok"], summary["reason"]) == (False, f"stopped by {name}")
+    assert (summary["controller"]["mode"], summary["controller"]["fault"]) == ("SAFE", "NONE")
+    with open_log(tmp_path / "controller.mcap") as log:
+        cmds = [rec for _, _, rec in log.messages(["/decoded/VALVE_CMD_1"])]
+        beats = [rec for _, _, rec in log.messages(["/decoded/CTRL_HEARTBEAT"])]
+    assert any(c["Enable"] == 1 for c in cmds)  # it was running ...
+    assert cmds[-1]["Enable"] == 0 and cmds[-1]["SpoolSetpoint"] == 0  # ... and stopped safe
+    assert beats[-1]["State"] in (Mode.SAFE, "SAFE")
+    with open_log(tmp_path / "emulator.mcap") as log:
+        assert log.message_count > 0
