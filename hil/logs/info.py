@@ -232,8 +232,11 @@ def summarize(
     out["dbc_error"] = dbc_error
     out["events"] = {"counts_by_level": acc.level_counts, **acc.events}
     stats = meta.get(WRITER_STATS_METADATA, {})
-    out["dropped"] = int(stats["dropped"]) if "dropped" in stats else acc.dropped
-    out["writer_closed"] = bool(stats)
+    # the writer's count, when its parent closed the log; else the drop events' sum. A
+    # writer whose parent ended without closing (killed) says so instead of a number.
+    raw_dropped = str(stats.get("dropped", ""))
+    out["dropped"] = int(raw_dropped) if raw_dropped.isdigit() else acc.dropped
+    out["writer_closed"] = raw_dropped.isdigit()
     out["mode_changes"] = acc.modes
     out["loop"] = _loop_row(acc.loop, acc.loop_sum_sq, acc.max_lag_ns)
     out["overruns"] = acc.overruns

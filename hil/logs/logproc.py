@@ -303,10 +303,19 @@ def main(argv: list[str]) -> int:
             result = serve(sys.stdin.fileno(), out, chunk_size, flush_s, events_id)
     except BaseException as err:  # reported to the parent, which raises LogFileError
         detail = " ".join(str(err).split()) or type(err).__name__
-        print(json.dumps({"failed": f"{type(err).__name__}: {detail}"}), flush=True)
+        _answer({"failed": f"{type(err).__name__}: {detail}"})
         return 1
-    print(json.dumps(result), flush=True)
+    _answer(result)
     return 0
+
+
+def _answer(result: dict[str, str]) -> None:
+    """The result line for the parent; a parent already gone (killed) cannot read it, and
+    the file is finished anyway: nothing to say then, least of all a traceback."""
+    with contextlib.suppress(BrokenPipeError, OSError):
+        print(json.dumps(result), flush=True)
+    with contextlib.suppress(BrokenPipeError, OSError):
+        sys.stdout.close()  # the interpreter's own flush at exit must not raise either
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from hil.errors import LogFileError
+from hil.logs.info import format_summary, summarize
 from hil.logs.reader import LogFile
 from hil.logs.schemas import EVENTS_TOPIC, WRITER_STATS_METADATA
 from hil.logs.writer import LogWriter
@@ -97,16 +98,19 @@ def test_normal_exit_without_close_finishes_the_file(tmp_path: Path) -> None:
 def test_killed_parent_leaves_a_finished_file(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
     cmd = [sys.executable, str(FILES / "writer_child.py"), "kill", str(path), "process"]
-    parent = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    parent = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert parent.stdout is not None
+        assert parent.stdout is not None and parent.stderr is not None
         assert parent.stdout.readline().strip() == "ready"
         for _ in range(4):  # 200 frames logged
             parent.stdout.readline()
         parent.send_signal(signal.SIGKILL)
         parent.wait(timeout=10)
+        parent.stdout.close()  # the writer's answer has no reader now
+        err = parent.stderr.read()  # until the orphaned writer, which shares it, exits
     finally:
         parent.kill()
+    assert "Traceback" not in err, err
     deadline = time.monotonic() + 10.0
     while True:  # the orphaned writer process finishes the file at the end of its input
         try:
@@ -119,6 +123,10 @@ def test_killed_parent_leaves_a_finished_file(tmp_path: Path) -> None:
             time.sleep(0.05)
     assert frames == list(range(len(frames))) and len(frames) >= 100
     assert "unknown" in stats["dropped"] and json.loads(stats["written"]) == len(frames)
+    with LogFile(path) as log:  # and `hil log info` reads it, saying it was not closed
+        figures = summarize(log)
+    assert figures["writer_closed"] is False and figures["dropped"] == 0
+    assert "(writer not closed)" in format_summary(figures)
 
 
 def test_drops_are_counted_and_reported_by_the_child(tmp_path: Path) -> None:
