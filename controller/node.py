@@ -180,10 +180,28 @@ class ControllerNode:
             bus: frozenset(m.frame_id for m in db.messages if m.name == "CTRL_RESET")
             for bus, db in self.db.items()
         }
+        #: A reset is a new press: ResetRequest 0 -> 1 (or 1 as the first valid frame after
+        #: the message timed out), never a held 1 - a stuck button or a panel repeating its
+        #: last value must not clear the fault latched after it, an E-stop's release included.
+        self._reset_held = dict.fromkeys(self.db, False)
         sp = self.parser["sensors"]
         # the parser's receive state of each sensor message (the same objects all run long)
         self._sensor_states = [(n, sp.state(n)) for n in (*self.pos, *self.pres)]
         self._leg_messages = list(zip(self.pos, self.pres, strict=True))
+        #: The DBC's names of each sensor's ``Status`` codes (0 is OK).
+        self._status_names = {
+            name: {
+                int(k): str(v)
+                for k, v in (
+                    (
+                        self.db["sensors"].get_message_by_name(name).get_signal_by_name("Status")
+                    ).choices
+                    or {}
+                ).items()
+            }
+            for pair in self._leg_messages
+            for name in pair
+        }
         self._expected = {
             bus: self._schedule(bus, names)
             for bus, names in (
@@ -309,8 +327,10 @@ class ControllerNode:
         if result is _OK:
             if msg.arbitration_id in self._reset_ids[bus]:
                 values = parser.values("CTRL_RESET")
-                if values is not None and values.get("ResetRequest"):
+                held = values is not None and bool(values.get("ResetRequest"))
+                if held and not self._reset_held[bus]:  # pressed now: a request
                     self.reset_requested = True
+                self._reset_held[bus] = held
         else:
             name = self.names_by_id[bus].get(msg.arbitration_id, "?")
             key = result.name
@@ -398,6 +418,8 @@ class ControllerNode:
         sp, vp = self.parser["sensors"], self.parser["valves"]
         sp.check(t_ns)
         vp.check(t_ns)
+        if self._reset_held["valves"] or self._reset_held["sensors"]:
+            self._release_reset()
         fault, detail = Fault.NONE, ""
         bad = None
         for name, st in self._sensor_states:
@@ -412,6 +434,7 @@ class ControllerNode:
         else:
             values = sp.values
             ys, yds, p1s, p2s = [], [], [], []
+            status = 0.0  # the sensors' own Status signals: 0 (OK) each, or not
             for pos, pres in self._leg_messages:
                 pv, pr = values(pos), values(pres)
                 assert pv is not None and pr is not None  # valid messages have values
@@ -419,6 +442,7 @@ class ControllerNode:
                 yds.append(pv["Velocity"])
                 p1s.append(pr["P1"])
                 p2s.append(pr["P2"])
+                status += pv["Status"] + pr["Status"]
             self._y, self._ydot, self._p1, self._p2 = ys, yds, p1s, p2s
             # a sum is finite only if every term is; one by one only if it is not (overflow)
             finite = isfinite(sum(ys) + sum(yds) + sum(p1s) + sum(p2s)) or all(
@@ -426,6 +450,9 @@ class ControllerNode:
             )
             if not finite:
                 fault, detail = Fault.INTERNAL, "non-finite measurement"
+            elif status:  # a sensor says its reading is not to be used (INIT, FAULT, ...)
+                sensors_valid = False
+                fault, detail = Fault.SENSOR_INVALID, self._bad_status()
             elif self.mode is Mode.RUNNING:
                 stuck = self._frozen_sensor()
                 if stuck is not None:
@@ -459,6 +486,26 @@ class ControllerNode:
         if inputs is None:
             inputs = self._inputs_seen[key] = Inputs(*key)
         return inputs
+
+    def _bad_status(self) -> str:
+        """Which sensor reports a Status other than OK, and which (the DBC's name for it)."""
+        values = self.parser["sensors"].values
+        for name in (n for pair in self._leg_messages for n in pair):
+            v = values(name)
+            code = 0 if v is None else int(v["Status"])
+            if code:
+                text = self._status_names[name].get(code, str(code))
+                return f"{name}: Status {text}"
+        return "sensor status"
+
+    def _release_reset(self) -> None:
+        """A held reset request counts as released once CTRL_RESET has timed out (no frame
+        for its timeout); a frame that fails its checks does not release it."""
+        for bus, held in self._reset_held.items():
+            if held:
+                st = self.parser[bus].state("CTRL_RESET")
+                if not st.valid and st.last_failure is FrameResult.TIMEOUT:
+                    self._reset_held[bus] = False
 
     def _supervise(self, t_ns: int) -> None:
         """The safety supervisor (`controller.safety`) on the measurements and the command."""

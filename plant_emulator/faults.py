@@ -27,6 +27,9 @@ end of the run; no window: the whole run), e.g. ``crc:POS_1@10-12`` or ``noise:P
 - ``flood:BUS[.ID]=RATE`` — RATE frames/s (at most 20000) of an 8-byte frame with an ID no
   node consumes (default 0x7FF, lowest priority; e.g. ``flood:valves.0x001=8000`` for a
   highest-priority flood) on ``valves`` or ``sensors``;
+- ``status:MSG=CODE`` — the sensor reports its ``Status`` as CODE (``POS_i``: 1 INIT,
+  2 NO_MAGNET, 3 OUT_OF_RANGE, 4 FAULT; ``PRES_i``: 1 INIT, 2 OUT_OF_RANGE, 3 FAULT) in
+  well-formed frames, its readings unchanged;
 - ``estop`` — the E-stop panel requests a stop.
 
 Pure functions of (frame or state, t_ns) apart from the state the kinds name (the frozen
@@ -62,6 +65,7 @@ KINDS: Final = (
     "valve_stuck",
     "supply",
     "flood",
+    "status",
     "estop",
 )
 _FRAME_KINDS: Final = ("crc", "dropout", "counter", "delay")
@@ -167,7 +171,7 @@ def _leg(text: str, target: str) -> None:
 def _check(text: str, kind: str, target: str, value: float | None) -> None:
     """Raise `ConfigError` unless ``target`` and ``value`` suit ``kind``."""
     sent = _sent_messages()
-    needs_value = kind in ("delay", "noise", "drift", "supply", "flood")
+    needs_value = kind in ("delay", "noise", "drift", "supply", "flood", "status")
     if needs_value and value is None:
         raise ConfigError(f"--fault {text!r}: {kind} needs a value (see `hil emulator --help`)")
     if not needs_value and kind != "valve_stuck" and value is not None:
@@ -194,6 +198,12 @@ def _check(text: str, kind: str, target: str, value: float | None) -> None:
             )
         if kind == "noise" and not (value is not None and value > 0):
             raise ConfigError(f"--fault {text!r}: noise sigma must be > 0")
+    elif kind == "status":
+        top = {"POS": 4, "PRES": 3}.get(target.rsplit("_", 1)[0]) if target in sent else None
+        if top is None:
+            raise ConfigError(f"--fault {text!r}: target must be POS_i or PRES_i, got {target!r}")
+        if value is None or value != int(value) or not 1 <= value <= top:
+            raise ConfigError(f"--fault {text!r}: {target} status must be a code 1..{top}")
     elif kind == "supply":
         if not (value is not None and 0 < value <= SUPPLY_MAX_FACTOR):
             raise ConfigError(f"--fault {text!r}: supply factor must be in (0, 2]")
@@ -282,7 +292,7 @@ class FaultPlan:
         for f in self.faults:
             if f.kind in _LEG_KINDS and int(f.target) > n_legs:
                 raise ConfigError(f"--fault {f.spec!r}: the rig has {n_legs} legs")
-            if f.kind in (*_FRAME_KINDS, *_SIGNAL_KINDS):
+            if f.kind in (*_FRAME_KINDS, *_SIGNAL_KINDS, "status"):
                 name = f.target.partition(".")[0]
                 if name[-1].isdigit() and int(name.rsplit("_", 1)[1]) > n_legs:
                     raise ConfigError(f"--fault {f.spec!r}: the rig has {n_legs} legs")
@@ -413,6 +423,11 @@ class FaultPlan:
         """Factor on the supply pressure at ``t_ns`` (1 without a ``supply`` fault)."""
         f = self._find("supply", t_ns)
         return 1.0 if f is None or f.value is None else f.value
+
+    def status(self, name: str, t_ns: int) -> int:
+        """The ``Status`` sensor ``name`` reports at ``t_ns`` (0, OK, without a fault)."""
+        f = self._find("status", t_ns, name)
+        return 0 if f is None or f.value is None else int(f.value)
 
     def estop(self, t_ns: int) -> bool:
         """True while the E-stop panel requests a stop."""

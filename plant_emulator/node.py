@@ -430,12 +430,14 @@ class EmulatorNode:
         # by leg in floats (same values, NaN included, without numpy's per-call overhead)
         (ylo, vlo, p1lo, p2lo), (yhi, vhi, p1hi, p2hi) = self.meas_bounds
         meas = self.faults.measurements(t_ns, self.plant.x[:, :4]).tolist()  # stuck, drift, noise
+        status = self.faults.status
         for (pos, pres), m in zip(self.sensor_names, meas, strict=True):
             y, ydot, p1, p2 = m[0], m[1], m[2], m[3]
             position, velocity = min(max(y, ylo), yhi), min(max(ydot, vlo), vhi)
-            send("sensors", pos, {"Position": position, "Velocity": velocity, "Status": 0}, t_ns)
+            values = {"Position": position, "Velocity": velocity, "Status": status(pos, t_ns)}
+            send("sensors", pos, values, t_ns)
             p1, p2 = min(max(p1, p1lo), p1hi), min(max(p2, p2lo), p2hi)
-            send("sensors", pres, {"P1": p1, "P2": p2, "Status": 0}, t_ns)
+            send("sensors", pres, {"P1": p1, "P2": p2, "Status": status(pres, t_ns)}, t_ns)
 
     def _write_plain(self, step: int, t_ns: int, rows: list[list[float]]) -> None:
         """`_write` without faults planned: the frames go out as packed, a loop per bus.

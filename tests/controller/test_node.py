@@ -341,3 +341,65 @@ def test_stopping_a_listen_only_or_faulted_controller_sends_nothing() -> None:
     finally:
         close_all(ctl.buses.values())
     assert not [f for f in rec.frames if f[3]]  # nothing transmitted
+
+
+def _pair_with_panel(
+    faults: str, steps: int, panel: Any
+) -> tuple[ControllerNode, list[tuple[float, str, str]]]:
+    """The paper pair over the in-process bus, with an operator panel on the valves bus:
+    ``panel(k)`` returns the ResetRequest to send before cycle ``k`` (None: no frame)."""
+    from hil.can.packer import Packer
+    from plant_emulator.faults import FaultPlan
+
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 30.0)
+    emu = EmulatorNode(
+        RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse([faults])
+    )
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
+    tx = net.bus("valves")
+    packer = Packer(ctl.db["valves"])
+    try:
+        for k in range(steps):
+            request = panel(k)
+            if request is not None:
+                tx.send(packer.pack("CTRL_RESET", {"ResetRequest": request}, k * PERIOD))
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * PERIOD, 0.01)
+                node.cycle(k, k * PERIOD)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values(), tx])
+    return ctl, ctl.transitions
+
+
+def test_a_held_reset_request_never_clears_a_fault_latched_after_it() -> None:
+    """A stuck reset button (ResetRequest = 1 every 100 ms from the start): the E-stop at
+    0.5-0.7 s latches FAULT ESTOP and its release must not restart anything."""
+    ctl, tr = _pair_with_panel("estop@0.5-0.7", 600, lambda k: 1 if k % 50 == 0 else None)
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.ESTOP)
+    assert [m for _, m, _ in tr].count("RUNNING") == 1, tr
+
+
+def test_a_new_press_after_the_cause_is_gone_resets() -> None:
+    """The panel sends 0 every 20 ms, 1 from 0.9 to 1.0 s (a press after the E-stop's
+    release at 0.7 s): the fault is left, once."""
+    ctl, tr = _pair_with_panel(
+        "estop@0.5-0.7", 600, lambda k: (1 if 450 <= k < 500 else 0) if k % 10 == 0 else None
+    )
+    modes = [m for _, m, _ in tr]
+    assert modes.count("FAULT") == 1 and modes.count("RUNNING") == 2, tr
+    assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
+    t_reset = next(t for t, m, _ in tr if m == "WAIT_SENSORS" and t > 0.5)
+    assert 0.9 <= t_reset <= 0.96  # at the press (the debounce's 3rd frame), not before
+
+
+def test_a_press_while_the_cause_holds_is_not_kept_for_later() -> None:
+    """Pressed (and held) while the E-stop is still down: refused, and the release of the
+    E-stop afterwards does not turn the held press into a reset."""
+    ctl, tr = _pair_with_panel(
+        "estop@0.5-1.0", 700, lambda k: (1 if k >= 300 else 0) if k % 10 == 0 else None
+    )
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.ESTOP)
+    assert [m for _, m, _ in tr].count("RUNNING") == 1, tr

@@ -190,6 +190,31 @@ def test_sensor_dropout_times_out_within_the_sensor_timeout() -> None:
     r.assert_safe_from(t_fault)
 
 
+@pytest.mark.parametrize(
+    ("spec", "says"),
+    [
+        ("status:POS_1=2@0.04-0.06", "POS_1: Status NO_MAGNET"),
+        ("status:PRES_3=3@0.04", "PRES_3: Status FAULT"),
+    ],
+)
+def test_a_sensor_reporting_a_bad_status_is_not_used(spec: str, says: str) -> None:
+    """Well-formed frames (CRC, counter, range all fine) whose sensor says its reading is not
+    to be used: SENSOR_INVALID in the first cycle, the law never sees the reading."""
+    r = run([spec], 45)
+    t_fault, text = r.fault()
+    assert r.ctl.fault is Fault.SENSOR_INVALID and says in text
+    assert r.injected(spec) == T0 and 0 <= t_fault - T0 <= PERIOD
+    assert r.rejected() == []  # the frames themselves pass their checks
+    r.assert_safe_from(t_fault)
+
+
+def test_a_sensor_still_initialising_holds_the_start_up() -> None:
+    """Status INIT from power-up: the controller waits for the sensors, never READY."""
+    r = run(["status:POS_2=1"], 45)
+    assert (r.ctl.mode, r.ctl.fault) == (Mode.WAIT_SENSORS, Fault.NONE)
+    assert [d.state for d in r.emu.drivers] == [ValveState.DISABLED] * RIG.n_legs
+
+
 def test_valve_status_dropout_is_a_valve_timeout() -> None:
     r = run(["dropout:VALVE_STATUS_3@0.04-0.06"], 45)
     t_fault, text = r.fault()

@@ -100,6 +100,11 @@ def test_parse_fault(text: str, expected: Fault) -> None:
         ("flood:sensors.0x800=10", "0x000..0x7FF"),
         ("flood:sensors=30000", "(0, 20000]"),
         ("estop:1", "no target"),
+        ("status:POS_1", "needs a value"),
+        ("status:POS_1=5", "status must be a code 1..4"),
+        ("status:PRES_1=4", "status must be a code 1..3"),
+        ("status:PRES_1=1.5", "status must be a code 1..3"),
+        ("status:VALVE_STATUS_1=1", "target must be POS_i or PRES_i"),
         ("crc:POS_1@2-1", "START < END"),
         ("crc:POS_1@-1", "window must be"),
         ("crc:POS_1@soon", "window must be"),
@@ -114,7 +119,13 @@ def test_bad_specs_raise_one_line_config_error_naming_the_spec(text: str, why: s
 
 def test_leg_beyond_the_rig_is_rejected_by_check_legs() -> None:
     FaultPlan.parse(["stuck:2", "crc:POS_2"]).check_legs(2)
-    for text in ("stuck:3", "valve_stuck:4", "noise:PRES_3=1", "dropout:VALVE_STATUS_3"):
+    for text in (
+        "stuck:3",
+        "valve_stuck:4",
+        "noise:PRES_3=1",
+        "dropout:VALVE_STATUS_3",
+        "status:POS_3=1",
+    ):
         with pytest.raises(ConfigError, match="the rig has 2 legs"):
             FaultPlan.parse([text]).check_legs(2)
 
