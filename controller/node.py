@@ -405,7 +405,9 @@ class ControllerNode:
         else:
             self._u = [0.0] * self.n
         if outputs_enabled(self.mode):
+            before = self.mode
             self._supervise(t_ns)
+            mode_changed = mode_changed or self.mode is not before  # announced at once
         else:  # what the rate limit starts from when the outputs are enabled again
             self._u_sent = [0.0] * self.n
         if self.mode is Mode.SAFE or (self.mode is Mode.FAULT and inputs.finished):
@@ -680,6 +682,7 @@ class ControllerNode:
             "mode": self.mode.name,
             "fault": self.fault.name,
             "fault_detail": self.fault_detail,
+            "started": self.t_run_ns is not None,  # RUNNING was reached at least once
             "law_calls": self.law_calls,
             "frames_sent": self.frames_sent,
             "frames_received": self.frames_received,

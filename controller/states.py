@@ -83,6 +83,8 @@ def transition(mode: Mode, latched: Fault, inputs: Inputs) -> tuple[Mode, Fault]
     if mode is Mode.INIT:
         return Mode.WAIT_SENSORS, Fault.NONE
     if mode is Mode.WAIT_SENSORS:
+        if inputs.finished:  # never started: the run's time (and start-up allowance) is up
+            return Mode.SAFE, Fault.NONE
         return (Mode.READY if inputs.sensors_valid else Mode.WAIT_SENSORS), Fault.NONE
     if mode is Mode.READY:
         if inputs.finished:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -70,7 +71,7 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         type=float,
         default=LOAD_LIMIT * 100,
         metavar="PERCENT",
-        help=f"exit 1 when a bus exceeds this load [%%] (default {LOAD_LIMIT:.0%})",
+        help=f"exit 1 when a bus exceeds this load [%%] (default {LOAD_LIMIT * 100:g} %%)",
     )
     fmt = b.add_mutually_exclusive_group()
     fmt.add_argument("--json", action="store_true", help="print JSON")
@@ -113,8 +114,8 @@ def _databases() -> dict[str, Database]:
 def _loads(
     rate_hz: float, *, fd: bool, bitrate: int, data_bitrate: int, one_channel: bool
 ) -> list[BusLoad]:
-    if not rate_hz > 0:
-        raise ConfigError(f"--rate: must be > 0 Hz, got {rate_hz:g}")
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ConfigError(f"--rate: must be a finite rate > 0 Hz, got {rate_hz:g}")
     if bitrate <= 0 or data_bitrate <= 0:
         raise ConfigError("--bitrate/--data-bitrate: must be > 0 bit/s")
     dbs = _databases()
@@ -192,6 +193,8 @@ def scenarios_markdown() -> str:
 
 
 def _run_busload(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.limit) and args.limit > 0):
+        raise ConfigError(f"--limit: must be a load > 0 %, got {args.limit:g}")
     if args.scenarios:
         print(scenarios_markdown(), end="")
         return 0

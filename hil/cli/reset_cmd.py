@@ -20,6 +20,9 @@ from hil.runtime.loop import close_all
 
 #: Consecutive OK frames the controller's parser needs (`hil.can.parser.Parser` debounce).
 DEBOUNCE = 3
+#: At most this many frames: a reset is one press, and CTRL_RESET (ID 0x011) outranks every
+#: valve command on the bus, so a long burst would be a flood.
+MAX_COUNT = 10
 
 
 def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -35,7 +38,8 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         "--count",
         type=int,
         default=DEBOUNCE,
-        help="frames to send (default %(default)s: the controller's debounce)",
+        help=f"frames to send, {DEBOUNCE}..{MAX_COUNT} (default %(default)s: the controller's "
+        "debounce; fewer would never reach it)",
     )
     p.add_argument(
         "--interval",
@@ -48,8 +52,11 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
 
 def send_reset(config: str, count: int = DEBOUNCE, interval_s: float | None = None) -> str:
     """Send ``count`` CTRL_RESET frames with ResetRequest=1; returns what was done (one line)."""
-    if count < 1:
-        raise ConfigError(f"--count: must be >= 1, got {count}")
+    if not DEBOUNCE <= count <= MAX_COUNT:
+        raise ConfigError(
+            f"--count: must be {DEBOUNCE}..{MAX_COUNT} (the controller needs {DEBOUNCE} "
+            f"consecutive frames), got {count}"
+        )
     cfg = load_node_config(config)
     db = load_bus("valves")
     spec = frame_spec(db, db.get_message_by_name("CTRL_RESET"))

@@ -191,7 +191,12 @@ def render(s: dict[str, Any], out: Path) -> str:
         f"run: {'OK' if s['ok'] else 'FAILED: ' + s['reason']}  ({where}, {s['mode']}, "
         f"{s['rate_hz']:g} Hz, {s['duration_s']:g} s simulated in {s['wall_s']:.1f} s wall)",
         f"controller: final state {ctl.get('mode', '?')}, fault {ctl.get('fault', '?')}"
-        + (f" ({ctl['fault_detail']})" if ctl.get("fault_detail") else ""),
+        + (f" ({ctl['fault_detail']})" if ctl.get("fault_detail") else "")
+        + (
+            ""
+            if ctl.get("started", True)
+            else " - never RUNNING: the sensors or valves never got ready"
+        ),
     ]
     tr = ctl.get("tracking", {})
     windows = tr.get("max_abs_error_per_window_m", {})

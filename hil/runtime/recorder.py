@@ -77,6 +77,7 @@ class EventEcho:
         self.inner = inner
         self.max_per_name = max_per_name
         self._printed: dict[str, int] = {}
+        self._echo = True  # until stdout fails
 
     def frame(self, bus: str, msg: can.Message, t_ns: int, tx: bool) -> None:
         """Forward."""
@@ -87,10 +88,15 @@ class EventEcho:
         self.inner.record(topic, t_ns, data)
 
     def event(self, t_ns: int, level: str, name: str, message: str) -> None:
-        """Forward and print."""
+        """Forward and print; a stdout that fails (its reader gone: a closed ssh session, a
+        restarted journald, a killed ``| tee``) ends the echo, never the caller's cycle."""
         self.inner.event(t_ns, level, name, message)
         n = self._printed.get(name, 0) + 1
         self._printed[name] = n
-        if n <= self.max_per_name:
+        if n <= self.max_per_name and self._echo:
             more = " (further such events only in the log)" if n == self.max_per_name else ""
-            print(f"{self.PREFIX} {t_ns / 1e9:.6f} {level} {name}: {message}{more}", flush=True)
+            try:
+                print(f"{self.PREFIX} {t_ns / 1e9:.6f} {level} {name}: {message}{more}", flush=True)
+            except (OSError, ValueError) as err:  # BrokenPipeError; a closed stdout
+                self._echo = False
+                self.inner.event(t_ns, "WARNING", "echo", f"stdout failed, echo stopped: {err}")

@@ -24,6 +24,14 @@ def test_start_up_sequence_needs_sensors_then_valves() -> None:
     assert run(Mode.INIT, no_sensors, sensors, OK) == (Mode.RUNNING, Fault.NONE)
 
 
+def test_a_run_whose_sensors_never_come_ends_safe() -> None:
+    """WAIT_SENSORS past the run's time (duration + start-up allowance): SAFE, so a node
+    with a silent rig ends instead of waiting forever."""
+    silent = Inputs(sensors_valid=False, valves_enabled=False, fault=Fault.SENSOR_TIMEOUT)
+    over = Inputs(sensors_valid=False, valves_enabled=False, finished=True)
+    assert run(Mode.INIT, silent, silent, over) == (Mode.SAFE, Fault.NONE)
+
+
 def test_fault_latches_until_reset_with_cause_cleared() -> None:
     bad = Inputs(sensors_valid=False, valves_enabled=True, fault=Fault.SENSOR_INVALID)
     mode, fault = run(Mode.RUNNING, bad)

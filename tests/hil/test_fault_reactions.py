@@ -267,6 +267,15 @@ def test_pressure_drift_trips_the_pressure_limit() -> None:
     assert over and t_fault == over[0]  # the cycle the first reading above the limit arrives
     assert r.rejected() == []  # the frames themselves are fine
     r.assert_safe_from(t_fault)
+    # the safety supervisor's fault is announced at once, as the input faults are
+    hb = VALVES.get_message_by_name("CTRL_HEARTBEAT")
+    beats = [
+        (t, cast(dict[str, float], hb.decode(bytes(m.data), decode_choices=False)))
+        for _, m, t, tx in r.ctl_rec.frames
+        if tx and m.arbitration_id == hb.frame_id
+    ]
+    first = next(t for t, v in beats if v["State"] == Mode.FAULT)
+    assert first == t_fault
 
 
 def test_stuck_sensor_is_caught_by_the_plausibility_check() -> None:

@@ -49,16 +49,14 @@ def test_reset_request_reaches_the_controller_parser(
     assert out.strip() == f"sent 3 CTRL_RESET frame(s) with ResetRequest=1 on virtual:{channel}"
 
 
-def test_one_frame_is_not_enough_for_the_debounce(tmp_path: Path) -> None:
-    p, channel = config(tmp_path)
-    code, parser, results = received(channel, ["reset", "--config", str(p), "--count", "1"])
-    assert (code, results) == (0, [FrameResult.OK])
-    assert parser.values("CTRL_RESET") is None
-
-
 @pytest.mark.parametrize(
     ("args", "message"),
-    [(["--count", "0"], "--count: must be >= 1"), (["--interval", "1"], "--interval: must be in")],
+    [
+        (["--count", "0"], "--count: must be 3..10"),
+        (["--count", "2"], "--count: must be 3..10"),
+        (["--count", "1000000000"], "--count: must be 3..10"),
+        (["--interval", "1"], "--interval: must be in"),
+    ],
 )
 def test_bad_options_are_one_line_errors(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str

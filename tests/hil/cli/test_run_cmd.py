@@ -205,3 +205,18 @@ def test_a_signal_ends_an_embedded_run_safe_with_its_logs_complete(
     assert beats[-1]["State"] in (Mode.SAFE, "SAFE")
     with open_log(tmp_path / "emulator.mcap") as log:
         assert log.message_count > 0
+
+
+def test_a_run_whose_sensor_never_comes_ends_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It ran forever in WAIT_SENSORS (memory growing); now it ends SAFE after the run's
+    time plus the start-up allowance, and the summary says it never started."""
+    args = ["run", "--duration", "0.1", "--bus", "virtual", "--no-log", "--out", str(tmp_path)]
+    assert main([*args, "--fault", "dropout:POS_1"]) == 0
+    out = capsys.readouterr().out
+    assert "never RUNNING" in out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    ctl = summary["controller"]
+    assert (ctl["mode"], ctl["started"], ctl["law_calls"]) == ("SAFE", False, 0)
+    assert ctl["loop"]["steps"] < 10.2 * 500  # duration + start-up allowance (10 s)
