@@ -76,7 +76,7 @@ def test_busload_table_and_limit(capsys):
 
 def test_busload_bad_rate(capsys):
     code, _, err = run(capsys, "dbc", "busload", "--rate", "0")
-    assert code == 1 and err == "error: --rate: must be > 0 Hz, got 0\n"
+    assert code == 1 and err == "error: --rate: must be a finite rate > 0 Hz, got 0\n"
 
 
 def test_doc_prints_frame_tables(capsys):
@@ -108,3 +108,12 @@ def test_doc_update_rewrites_blocks(tmp_path, capsys):
     md.write_text("no blocks")
     code, _, err = run(capsys, "dbc", "doc", "--update", str(md))
     assert code == 1 and "no '<!-- BEGIN hil dbc doc -->'" in err and err.count("\n") == 1
+
+
+def test_busload_help_and_bad_numbers(capsys):
+    with pytest.raises(SystemExit) as done:  # was a ValueError traceback (a bare % in it)
+        run(capsys, "dbc", "busload", "--help")
+    assert done.value.code == 0 and "(default 50 %)" in capsys.readouterr().out
+    for args, says in ((["--rate", "inf"], "--rate"), (["--limit", "nan"], "--limit")):
+        code, out, err = run(capsys, "dbc", "busload", *args)
+        assert code == 1 and out == "" and err.startswith(f"error: {says}: ")
