@@ -56,9 +56,16 @@ def _check_period(Ts: float) -> float:
     return float(Ts)
 
 
+#: The longest transport delay a design accepts, in samples: the augmented state grows with
+#: it (and the rig's delay is one sample); an unbounded one allocated GBs of matrices.
+MAX_DELAY_SAMPLES = 10
+
+
 def _check_delay(delay_samples: int) -> int:
-    if int(delay_samples) != delay_samples or delay_samples < 0:
-        raise DesignError(f"delay_samples: expected an integer >= 0, got {delay_samples}")
+    if int(delay_samples) != delay_samples or not 0 <= delay_samples <= MAX_DELAY_SAMPLES:
+        raise DesignError(
+            f"delay_samples: expected an integer 0..{MAX_DELAY_SAMPLES}, got {delay_samples}"
+        )
     return int(delay_samples)
 
 

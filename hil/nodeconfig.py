@@ -184,8 +184,18 @@ class NodeConfig:
     scenario always runs coupled)."""
 
     def validate(self) -> None:
-        """Checks across sections: `check_overrun_limits`."""
+        """Checks across sections: `check_overrun_limits`; the delay compensation's range."""
         check_overrun_limits(self.limits, self.loop.rate)
+        if not 0 <= self.delay_compensation <= MAX_DELAY_COMPENSATION:
+            raise ConfigError(
+                f"delay_compensation: must be 0..{MAX_DELAY_COMPENSATION} samples, "
+                f"got {self.delay_compensation}"
+            )
+
+
+#: As `controller.discrete.MAX_DELAY_SAMPLES` (not imported: the config loads without the
+#: control stack).
+MAX_DELAY_COMPENSATION = 10
 
 
 def check_overrun_limits(limits: Limits, rate_hz: float) -> None:
@@ -218,11 +228,13 @@ def load_node_config(path: str | Path) -> NodeConfig:
     """Read and validate a node configuration TOML file."""
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError as err:
         raise ConfigError(f"{p}: no such file") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{p}: not valid TOML ({err})") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{p}: not UTF-8 text (TOML files are UTF-8)") from err
     except OSError as err:
         raise ConfigError(f"{p}: cannot read ({err.strerror})") from err
     return load_dataclass(NodeConfig, data, p.name)

@@ -62,6 +62,16 @@ ANY = lambda x: True  # noqa: E731
 #: A run whose scenario could not start (the controller never reached RUNNING) ends this long
 #: after the scenario's duration; the emulator allows the same before it stops by itself.
 STARTUP_ALLOWANCE_S = 10.0
+#: The longest run, s (11.6 days): longer ones overflowed the nanosecond clocks (1e300 s) or
+#: allocated arrays of the run's length; a rig run lasts minutes to hours.
+MAX_DURATION_S = 1e6
+
+
+def check_duration_s(dur: float, what: str) -> float:
+    """``dur`` if it is a finite run length 0 < dur <= `MAX_DURATION_S`; else `ConfigError`."""
+    if not (math.isfinite(dur) and 0 < dur <= MAX_DURATION_S):
+        raise ConfigError(f"{what}: must be a time > 0 and <= {MAX_DURATION_S:g} s, got {dur:g}")
+    return dur
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -227,6 +237,8 @@ def load_scenario(name_or_path: str, n_legs: int = 4, duration_s: float | None =
 
     ``duration_s`` (if given) overrides the scenario's own duration.
     """
+    if duration_s is not None:
+        check_duration_s(duration_s, "scenario.duration")
     if name_or_path == "paper":
         return paper_scenario(n_legs, 40.0 if duration_s is None else duration_s)
     if name_or_path == "tilt":
@@ -239,11 +251,13 @@ def load_scenario(name_or_path: str, n_legs: int = 4, duration_s: float | None =
             f"scenario {name_or_path!r}: unknown (built-in: {', '.join(BUILTIN)}; or a .toml file)"
         )
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError as err:
         raise ConfigError(f"{p}: no such scenario file") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{p}: not valid TOML ({err})") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{p}: not UTF-8 text (TOML files are UTF-8)") from err
     where = p.name
     known = {"name", "duration", "default", "legs", "task"}
     unknown = sorted(set(data) - known)
@@ -258,8 +272,7 @@ def load_scenario(name_or_path: str, n_legs: int = 4, duration_s: float | None =
             )
         dur_t = data.get("duration", "40 s")
         dur = to_si(dur_t, "s", f"{where}.duration") if duration_s is None else duration_s
-        if dur <= 0:
-            raise ConfigError(f"{where}.duration: must be > 0, got {dur_t!r}")
+        check_duration_s(dur, f"{where}.duration")
         name = data.get("name", p.stem)
         if not isinstance(name, str):
             raise ConfigError(f"{where}.name: expected a string")
@@ -272,8 +285,7 @@ def load_scenario(name_or_path: str, n_legs: int = 4, duration_s: float | None =
     specs += [default] * (n_legs - len(specs))
     duration = data.get("duration", "40 s")
     dur = to_si(duration, "s", f"{where}.duration") if duration_s is None else duration_s
-    if dur <= 0:
-        raise ConfigError(f"{where}.duration: must be > 0, got {duration!r}")
+    check_duration_s(dur, f"{where}.duration")
     name = data.get("name", p.stem)
     if not isinstance(name, str):
         raise ConfigError(f"{where}.name: expected a string")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import gc
 import json
-import math
 import sys
 import threading
 import time
@@ -27,7 +26,6 @@ from hil.can.bus import can_filters, open_bus
 from hil.can.database import load_bus, shipped_files
 from hil.can.membus import MemoryNetwork
 from hil.config import DEFAULT_RIG, RigParams, default_rig_bytes, load_rig
-from hil.errors import ConfigError
 from hil.nodeconfig import ROLES, NodeConfig, with_changes
 from hil.runtime.clock import MonotonicClock
 from hil.runtime.loop import LoopStats, close_all, drain, run_lockstep, run_realtime, wait_for
@@ -405,6 +403,25 @@ def _alternate(
     return {"mode": "lockstep", "steps": step, "peer_timeouts": stats.peer_timeouts}
 
 
+def close_logs(logs: Iterable[object]) -> BaseException | None:
+    """Close every log (its ``close``, if it has one), whatever one of them raises.
+
+    Returns the first error (a full disk, a dead writer process) for the caller to raise once
+    the run's summary is out, so a failure of one log neither leaves the others unclosed nor
+    hides the figures of the run; None when all closed cleanly.
+    """
+    first: BaseException | None = None
+    for log in logs:
+        close = getattr(log, "close", None)
+        if not callable(close):
+            continue
+        try:
+            close()
+        except Exception as err:  # a LogFileError or an OSError, usually
+            first = first or err
+    return first
+
+
 def stop_safely(node: object) -> None:
     """`ControllerNode.safe_stop` on any way out of the loop; a failure is one line on stderr
     (the valve drivers' watchdog then nulls the spools), never an exception that would keep
@@ -435,9 +452,3 @@ def apply_and_report(cfg: NodeConfig, rec: Recorder) -> list[dict[str, Any]]:
         level = "INFO" if r.applied else "WARNING"
         rec.event(0, level, "realtime", f"{r.setting}: {r.detail}")
     return [asdict(r) for r in reports]
-
-
-def check_duration(duration: float | None) -> None:
-    """Reject a non-positive or non-finite ``--duration``."""
-    if duration is not None and not (math.isfinite(duration) and duration > 0):
-        raise ConfigError(f"--duration: must be finite and > 0 s, got {duration:g}")

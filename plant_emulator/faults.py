@@ -53,6 +53,7 @@ from hil.can.database import load_bus
 from hil.can.e2e import Profile2Crc
 from hil.can.layout import message_layout
 from hil.errors import ConfigError
+from hil.scenario import MAX_DURATION_S
 
 KINDS: Final = (
     "crc",
@@ -77,6 +78,8 @@ SIGNAL_COLUMNS: Final = {
     "PRES": {"P1": 2, "P2": 3},
 }
 FLOOD_DEFAULT_ID: Final = 0x7FF
+#: The most frames a ``delay`` fault holds back (10 s of a 1 ms message).
+MAX_DELAY_FRAMES: Final = 10_000
 FLOOD_MAX_RATE_HZ: Final = 20_000.0
 SUPPLY_MAX_FACTOR: Final = 2.0
 NO_END_NS: Final = 2**62
@@ -150,6 +153,8 @@ def _window(text: str, window: str) -> tuple[int, int]:
     end_s = float(m.group(2)) if m.group(2) else math.inf
     if not end_s > start_s:
         raise ConfigError(f"--fault {text!r}: window must have START < END")
+    if start_s > MAX_DURATION_S or (m.group(2) and end_s > MAX_DURATION_S):
+        raise ConfigError(f"--fault {text!r}: window times must be <= {MAX_DURATION_S:g} s")
     return round(start_s * 1e9), NO_END_NS if math.isinf(end_s) else round(end_s * 1e9)
 
 
@@ -182,8 +187,12 @@ def _check(text: str, kind: str, target: str, value: float | None) -> None:
                 f"--fault {text!r}: {target!r} is not a frame the emulator sends "
                 f"(known: {', '.join(sorted(sent))})"
             )
-        if kind == "delay" and (value is None or value != int(value) or value < 1):
-            raise ConfigError(f"--fault {text!r}: delay must be a whole number of frames >= 1")
+        if kind == "delay" and (
+            value is None or value != int(value) or not 1 <= value <= MAX_DELAY_FRAMES
+        ):
+            raise ConfigError(
+                f"--fault {text!r}: delay must be a whole number of frames 1..{MAX_DELAY_FRAMES}"
+            )
     elif kind in _LEG_KINDS:
         _leg(text, target)
         if value is not None and not -100.0 <= value <= 100.0:

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from controller.design import PAPER_Q, PAPER_R, paper_design
-from controller.discrete import DiscreteServoDesign
+from controller.discrete import MAX_DELAY_SAMPLES, DiscreteServoDesign
 from controller.law import sampled_design
 from controller.linearization import LinearizationModel
 from hil.config import load_rig
@@ -107,6 +107,8 @@ def _poles(p: list[list[float]], digits: int = 4) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if not 0 <= args.delay <= MAX_DELAY_SAMPLES:
+        raise ConfigError(f"--delay: must be 0..{MAX_DELAY_SAMPLES} samples, got {args.delay}")
     rep = design_report(args.rate, args.delay, args.rig, args.spool)
     if args.json:
         print(json.dumps(rep, indent=2))

@@ -8,11 +8,16 @@ file gives ``error: <one line>`` (`LogFileError`).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
+import os
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeAlias
 
+from hil.errors import LogFileError
 from hil.logs.progress import Progress
 
 if TYPE_CHECKING:
@@ -40,6 +45,35 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         _add_check_controller,
     ):
         add(cmds)
+
+
+def _seconds_after(text: str) -> float:
+    """``--after``: a finite time >= 0 s."""
+    v = float(text)
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite time >= 0 s, got {text}")
+    return v
+
+
+def _speed(text: str) -> float:
+    """``--speed``: a time scale within 1e-3..1e3."""
+    v = float(text)
+    if not 1e-3 <= v <= 1e3:
+        raise argparse.ArgumentTypeError(f"must be 0.001..1000, got {text}")
+    return v
+
+
+def _not_the_input(out: str | None, src: str, flag: str) -> None:
+    """Refuse an output path that is the input log (it would be truncated before reading)."""
+    if out is None:
+        return
+    if not out:
+        raise LogFileError(f"{flag}: empty path")
+    same = Path(out).resolve() == Path(src).resolve()
+    with contextlib.suppress(OSError):
+        same = same or os.path.samefile(out, src)
+    if same:
+        raise LogFileError(f"{flag}: {out} is the input log {src}; give another file")
 
 
 def _common(p: argparse.ArgumentParser, dbc: bool = False) -> None:
@@ -80,7 +114,7 @@ def _add_info(cmds: _Sub) -> None:
     p.add_argument("file", metavar="FILE", help="MCAP log")
     p.add_argument(
         "--after",
-        type=float,
+        type=_seconds_after,
         default=0.0,
         metavar="S",
         help="tracking error only from S seconds after the first message on [s]",
@@ -121,6 +155,7 @@ def _run_decode(args: argparse.Namespace) -> int:
     from hil.logs.decode import compare, decode_log
     from hil.logs.reader import open_log
 
+    _not_the_input(args.out, args.file, "--out")
     with open_log(args.file) as log:
         decoder = _decoder(args, log)
         prog = _progress(args, "decode", log.count(log.frame_topics()))
@@ -193,8 +228,10 @@ def _run_export(args: argparse.Namespace) -> int:
     from hil.logs.export import export_candump, export_csv
     from hil.logs.reader import open_log
 
+    _not_the_input(args.csv, args.file, "--csv")
+    _not_the_input(args.candump, args.file, "--candump")
     with open_log(args.file) as log:
-        if args.csv:
+        if args.csv is not None:
             prog = _progress(args, "export", log.message_count)
             counts = export_csv(log, args.csv, decoder=_decoder(args, log), tick=prog)
             figures: dict[str, Any] = {"dir": args.csv, "files": counts}
@@ -248,7 +285,11 @@ def _add_replay(cmds: _Sub) -> None:
         help="python-can interface of the destination (default socketcan)",
     )
     p.add_argument(
-        "--speed", type=float, default=1.0, metavar="X", help="time scale (2 = twice as fast)"
+        "--speed",
+        type=_speed,
+        default=1.0,
+        metavar="X",
+        help="time scale, 0.001..1000 (2 = twice as fast; default %(default)s)",
     )
     p.add_argument(
         "--source", action="append", metavar="BUS", help="only frames recorded on this bus"

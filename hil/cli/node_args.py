@@ -7,7 +7,6 @@ given on the command line overrides the matching key of the file.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import re
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 from hil.can.bus import BusConfig
 from hil.errors import ConfigError
 from hil.nodeconfig import NodeConfig, load_node_config, with_changes
+from hil.scenario import check_duration_s
 
 
 def add_node_options(p: argparse.ArgumentParser) -> None:
@@ -85,9 +85,7 @@ def node_config(args: argparse.Namespace) -> NodeConfig:
     if args.scenario:
         scenario["name"] = args.scenario
     if args.duration is not None:
-        if not (math.isfinite(args.duration) and args.duration > 0):
-            raise ConfigError(f"--duration: must be finite and > 0 s, got {args.duration:g}")
-        scenario["duration"] = args.duration
+        scenario["duration"] = check_duration_s(args.duration, "--duration")
     changes: dict[str, Any] = {"loop": loop, "scenario": scenario}
     if args.bus and args.bus != "virtual":
         valves, sensors = split_channels(args.bus)

@@ -16,6 +16,7 @@ from hil.runtime.signals import StopSignals
 from hil.session import (
     LOG_NOT_READY,
     apply_and_report,
+    close_logs,
     open_log,
     print_ready,
     print_summary,
@@ -58,9 +59,7 @@ def serve(
             if node is not None:
                 stop_safely(node)  # the valves safe before the log closes, on every way out
                 close_all(node.buses.values())
-            close = getattr(log, "close", None)
-            if callable(close):
-                close()
+            close_error = close_logs([log])
     summary: dict[str, Any] = {
         **node.summary(),
         "loop": loop,
@@ -70,4 +69,6 @@ def serve(
     if cfg.log.enabled:
         (out / f"{name}-summary.json").write_text(json.dumps(summary, indent=2))
     print_summary(summary)
+    if close_error is not None:  # the summary is out: now the log's failure, one line
+        raise close_error
     return 0

@@ -11,18 +11,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
 from hil.cli.node_args import add_node_options, host_has_vcan, node_config, out_dir
-from hil.errors import NodeError
+from hil.errors import ConfigError, NodeError
 from hil.nodeconfig import NodeConfig
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.runtime.signals import StopSignals
 from hil.runtime.supervisor import Supervisor
-from hil.session import apply_and_report, load_inputs, open_log, run_embedded
+from hil.session import apply_and_report, close_logs, load_inputs, open_log, run_embedded
 from plant_emulator.faults import FaultPlan
 
 
@@ -46,7 +48,8 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         type=float,
         default=None,
         metavar="S",
-        help="wall-clock limit for the whole run, s",
+        help="wall-clock limit for the whole run, s (default: none); past it the run stops "
+        "(valves safe, logs closed) and fails",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_run)
@@ -98,8 +101,11 @@ def _run(args: argparse.Namespace) -> int:
     out = out_dir(cfg)
     embedded = cfg.buses.valves.interface == "virtual"
     faults = FaultPlan.parse(args.fault)  # bad specs fail here, before anything starts
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ConfigError(f"--timeout: must be a finite time > 0 s, got {args.timeout:g}")
     cfg, rig, scenario = load_inputs(cfg)
     t0 = time.monotonic()
+    close_error: BaseException | None = None
     if embedded:
         print(
             "note: no SocketCAN bus given (or none on this host): both nodes run in this "
@@ -107,6 +113,12 @@ def _run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         with StopSignals() as signals:  # a signal ends the loop: valves safe, logs closed
+            timer = None
+            if args.timeout is not None:
+                why = f"run exceeded {args.timeout:g} s"
+                timer = threading.Timer(args.timeout, signals.stop, (why,))
+                timer.daemon = True
+                timer.start()
             logs: dict[str, Recorder] = {}
             try:
                 if cfg.log.enabled:
@@ -120,9 +132,7 @@ def _run(args: argparse.Namespace) -> int:
                             pumped=True,  # the loop forwards its logs (`hil.session._alternate`)
                         )
                 realtime: list[dict[str, Any]] = []
-                if (
-                    cfg.loop.mode == "realtime"
-                ):  # [realtime] applies to this process, as to a node's
+                if cfg.loop.mode == "realtime":  # [realtime] applies to this process too
                     realtime = apply_and_report(cfg, logs.get("controller", NullRecorder()))
                 result = run_embedded(
                     cfg,
@@ -136,12 +146,11 @@ def _run(args: argparse.Namespace) -> int:
                 if realtime:
                     result["realtime"] = realtime
             finally:
-                for log in logs.values():
-                    close = getattr(log, "close", None)
-                    if callable(close):
-                        close()
+                if timer is not None:
+                    timer.cancel()
+                close_error = close_logs(logs.values())  # every one, whatever fails
         signum = signals.signum
-        ok, reason = signum is None, signals.reason or "ok"
+        ok, reason = not signals.reason, signals.reason or "ok"
     else:
         sup = Supervisor(
             [
@@ -171,6 +180,8 @@ def _run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(render(summary, out))
+    if close_error is not None:  # the summary is out: now the log's failure
+        raise close_error
     if signum is not None:  # both nodes were stopped and their logs closed: say so, as 128+N
         print(f"error: run failed: {reason}", file=sys.stderr)
         return 128 + signum

@@ -15,12 +15,15 @@ from typing import Any
 
 import numpy as np
 
+from controller.discrete import MAX_DELAY_SAMPLES
 from hil.config import load_rig
 from hil.errors import ConfigError
 from hil.plots import plot_error, plot_tracking
 from hil.simulation import SimulationResult, simulate_paper
 
 SCENARIOS = ("paper",)
+#: Longest offline simulation, s (its traces are arrays of the whole run).
+MAX_SIMULATE_S = 86_400.0
 TRACE_COLUMNS = (
     ("t", "s"),
     ("y_ref", "m"),
@@ -76,12 +79,15 @@ def _check(args: argparse.Namespace) -> None:
         raise ConfigError(
             f"--scenario: unknown scenario {args.scenario!r} (known: {', '.join(SCENARIOS)})"
         )
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        raise ConfigError(f"--duration: must be > 0 s, got {args.duration:g}")
+    # the offline simulation holds the whole run in arrays: at most a day at 1 kHz
+    if not (math.isfinite(args.duration) and 0 < args.duration <= MAX_SIMULATE_S):
+        raise ConfigError(
+            f"--duration: must be > 0 and <= {MAX_SIMULATE_S:g} s, got {args.duration:g}"
+        )
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise ConfigError(f"--rate: must be > 0 Hz, got {args.rate:g}")
-    if args.delay < 0:
-        raise ConfigError(f"--delay: must be >= 0 samples, got {args.delay}")
+    if not 0 <= args.delay <= MAX_DELAY_SAMPLES:
+        raise ConfigError(f"--delay: must be 0..{MAX_DELAY_SAMPLES} samples, got {args.delay}")
 
 
 def _out_dir(path: str) -> Path:

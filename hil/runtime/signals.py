@@ -22,9 +22,10 @@ class StopSignals:
         self.event = threading.Event()
         self.signum: int | None = None
         self._old: dict[int, Any] = {}
+        self._why = ""  # `stop`'s reason
 
     def _on_signal(self, signum: int, _frame: object) -> None:
-        if self.signum is None:
+        if self.signum is None and not self.event.is_set():
             self.signum = signum
         self.event.set()
 
@@ -37,7 +38,15 @@ class StopSignals:
         for s, h in self._old.items():
             signal.signal(s, h)
 
+    def stop(self, reason: str) -> None:
+        """Stop as a signal would, for ``reason`` (a time limit, from any thread)."""
+        if not self.event.is_set():
+            self._why = reason
+        self.event.set()
+
     @property
     def reason(self) -> str:
-        """``"stopped by SIGTERM"`` and the like (empty if no signal came)."""
-        return "" if self.signum is None else f"stopped by {signal.Signals(self.signum).name}"
+        """``"stopped by SIGTERM"``, `stop`'s reason, or empty if nothing stopped the loop."""
+        if self.signum is not None:
+            return f"stopped by {signal.Signals(self.signum).name}"
+        return self._why

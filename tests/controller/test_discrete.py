@@ -123,8 +123,9 @@ def test_naive_design_is_slower_with_delay() -> None:
     [
         ({"Ts": 0.0}, "Ts: sampling period must be > 0"),
         ({"Ts": -1e-3}, "Ts: sampling period must be > 0"),
-        ({"delay_samples": -1}, "delay_samples: expected an integer >= 0"),
-        ({"delay_samples": 1.5}, "delay_samples: expected an integer >= 0"),
+        ({"delay_samples": -1}, "delay_samples: expected an integer 0..10"),
+        ({"delay_samples": 1.5}, "delay_samples: expected an integer 0..10"),
+        ({"delay_samples": 11}, "delay_samples: expected an integer 0..10"),
         ({"F": np.zeros((1, 2))}, r"F: expected shape \(1, 3\)"),
         ({"Ts": 4.0}, "pathological sampling"),  # (pi/4) Ts = pi: +/- j w alias
     ],

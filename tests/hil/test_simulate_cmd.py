@@ -44,7 +44,7 @@ def test_simulate_writes_trace_summary_and_figures(
         (["--scenario", "moon"], "unknown scenario 'moon'"),
         (["--duration", "-1"], "--duration: must be > 0"),
         (["--rate", "0"], "--rate: must be > 0"),
-        (["--delay", "-2"], "--delay: must be >= 0"),
+        (["--delay", "-2"], "--delay: must be 0..10 samples"),
     ],
 )
 def test_simulate_bad_arguments_one_line(

@@ -220,3 +220,33 @@ def test_a_run_whose_sensor_never_comes_ends_and_says_so(
     ctl = summary["controller"]
     assert (ctl["mode"], ctl["started"], ctl["law_calls"]) == ("SAFE", False, 0)
     assert ctl["loop"]["steps"] < 10.2 * 500  # duration + start-up allowance (10 s)
+
+
+def test_timeout_stops_an_in_process_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["run", "--duration", "30", "--bus", "virtual", "--no-log", "--out", str(tmp_path)]
+    assert main([*args, "--timeout", "0.3"]) == 1
+    assert "error: run failed: run exceeded 0.3 s" in capsys.readouterr().err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert (summary["ok"], summary["reason"]) == (False, "run exceeded 0.3 s")
+    assert summary["controller"]["mode"] == "SAFE"  # stopped safe, not cut off
+    assert main([*args, "--timeout", "nan"]) == 1
+    assert "error: --timeout: must be a finite time > 0 s" in capsys.readouterr().err
+
+
+def test_a_log_that_fails_to_close_keeps_the_other_log_and_the_summary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The emulator's log on a full disk: one line naming it, exit 1; the controller's log is
+    still closed complete and the summary written (they were lost before)."""
+    (tmp_path / "emulator.mcap").symlink_to("/dev/full")
+    args = ["run", "--duration", "0.3", "--bus", "virtual", "--out", str(tmp_path)]
+    assert main(args) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: writing log") and "emulator.mcap" in err[-1]
+    assert "No space left on device" in err[-1]
+    assert json.loads((tmp_path / "summary.json").read_text())["controller"]["mode"] == "SAFE"
+    with open_log(tmp_path / "controller.mcap") as log:
+        states = list(log.messages(["/controller/state"]))
+    assert len(states) > 100

@@ -126,3 +126,46 @@ def test_compare_mismatch_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[
         w.log_decoded("LEG_SENSORS", 5, {"Position": 1.0, "P1": 0.0, "P2": 0.0})
     code, out, _ = _run(capsys, "log", "decode", str(path), "--compare")
     assert code == 1 and "MISMATCH" in out
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["export", "--candump", "{log}", "{log}"],
+        ["export", "--candump", "{link}", "{log}"],
+        ["decode", "--out", "{log}", "{log}"],
+        ["export", "--csv", "", "{log}"],
+    ],
+)
+def test_an_output_that_is_the_input_log_is_refused_before_it_is_touched(
+    sample: Sample, tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    import shutil
+
+    log = tmp_path / "run.mcap"
+    shutil.copy(sample.path, log)
+    (tmp_path / "link.mcap").symlink_to(log)
+    before = log.read_bytes()
+    args = [a.format(log=log, link=tmp_path / "link.mcap") for a in argv]
+    assert main(["log", *args]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --")
+    assert log.read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["info", "--after", "nan"], "--after: must be a finite time >= 0 s"),
+        (["info", "--after", "-1"], "--after: must be a finite time >= 0 s"),
+        (["replay", "--speed", "1e-300", "--interface", "virtual", "--bus", "x"], "--speed"),
+    ],
+)
+def test_bad_numbers_are_one_line_errors(
+    sample: Sample, capsys: pytest.CaptureFixture[str], argv: list[str], says: str
+) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(["log", *argv, str(sample.path)])
+    assert done.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0]

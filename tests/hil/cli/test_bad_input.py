@@ -1,0 +1,54 @@
+"""Bad input found by review, each a one-line error naming it (they were tracebacks, hangs
+or allocations of tens of GB)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hil.cli.main import main
+
+
+@pytest.fixture
+def files(tmp_path: Path) -> dict[str, str]:
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(bytes(range(256)))
+    utf16 = tmp_path / "utf16.toml"
+    utf16.write_text('[loop]\nrate = "500 Hz"\n', encoding="utf-16")
+    delay = tmp_path / "delay.toml"
+    delay.write_text("delay_compensation = 100000\n")
+    long_run = tmp_path / "long.toml"
+    long_run.write_text('duration = "1e300 s"\n')
+    return {"binary": str(binary), "utf16": str(utf16), "delay": str(delay), "long": str(long_run)}
+
+
+CASES = [
+    (["run", "--config", "{binary}"], "binary.toml: not UTF-8 text"),
+    (["run", "--config", "{utf16}"], "utf16.toml: not UTF-8 text"),
+    (["rig", "--rig", "{binary}"], "binary.toml: not UTF-8 text"),
+    (["run", "--scenario", "{binary}"], "binary.toml: not UTF-8 text"),
+    (["run", "--config", "{delay}", "--bus", "virtual"], "delay_compensation: must be 0..10"),
+    (["design", "--delay", "100000"], "--delay: must be 0..10 samples"),
+    (["simulate", "--delay", "100000"], "--delay: must be 0..10 samples"),
+    (["simulate", "--duration", "1e7"], "--duration: must be > 0 and <= 86400 s"),
+    (["run", "--duration", "1e300", "--bus", "virtual"], "--duration: must be a time > 0"),
+    (["run", "--scenario", "{long}", "--bus", "virtual"], "long.toml.duration: must be a time"),
+]
+
+
+@pytest.mark.parametrize(("argv", "says"), CASES)
+def test_one_line_error(
+    files: dict[str, str],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    argv: list[str],
+    says: str,
+) -> None:
+    args = [a.format(**files) for a in argv]
+    if args[0] in ("run", "simulate"):
+        args += ["--out", str(tmp_path / "out")]
+    assert main(args) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and says in err[-1], err
+    assert not any("Traceback" in line for line in err)
