@@ -21,6 +21,7 @@ numpy's per-call overhead, not arithmetic, is what a cycle costs. The attributes
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -49,6 +50,8 @@ SAFE_CYCLES_BEFORE_EXIT = 5
 ENABLED = 2  # ValveState.ENABLED in VALVE_STATUS_i
 VALVE_FAULT_STATE = 3
 _OK = FrameResult.OK  # an enum member's attribute lookup costs more than a global's
+#: What a python-can bus raises when it cannot send or receive.
+BUS_ERRORS = (can.CanError, OSError)
 
 
 @dataclass
@@ -343,6 +346,26 @@ class ControllerNode:
         """Done a few cycles after the end of the scenario (SAFE, or FAULT if it latched)."""
         return self.safe_cycles >= SAFE_CYCLES_BEFORE_EXIT
 
+    def on_bus_error(self, bus: str, what: str, err: BaseException, t_ns: int) -> None:
+        """A bus that fails to ``send`` or ``recv`` (python-can's `CanOperationError`, an
+        `OSError`): a latched FAULT BUS_ERROR naming it, and the valves' disable frames tried
+        at once; the next cycles keep sending them (a FAULT cycle writes spool 0, disabled).
+
+        The driver may reject the first of them (a frame that failed to go out still took an
+        alive counter value: a COUNTER_SKIPPED there); its command watchdog then nulls the
+        spool, and three good frames later it takes the disable commands.
+        """
+        if not (self.mode is Mode.FAULT and self.fault is Fault.BUS_ERROR):
+            self._detail_now = f"{bus} bus: {what} failed ({type(err).__name__}: {err})"
+            self._on_transition(t_ns, Mode.FAULT, Fault.BUS_ERROR)
+            self.mode, self.fault = Mode.FAULT, Fault.BUS_ERROR
+        self._u = [0.0] * self.n
+        self._u_sent = [0.0] * self.n
+        if self.listen_only or what != "send":
+            return
+        with contextlib.suppress(*BUS_ERRORS):  # still failing: the next cycles try again
+            self._write(self._last_step or 0, t_ns, announce=True)  # disable frames at once
+
     def safe_stop(self) -> bool:
         """Leave the valves in the safe state when the loop ends with them enabled.
 
@@ -413,7 +436,10 @@ class ControllerNode:
         if self.mode is Mode.SAFE or (self.mode is Mode.FAULT and inputs.finished):
             self.safe_cycles += 1
         if not self.listen_only:
-            self._write(step, t_ns, announce=mode_changed)
+            try:
+                self._write(step, t_ns, announce=mode_changed)
+            except BUS_ERRORS as err:  # TX queue full (ENOBUFS), bus-off, interface down
+                self.on_bus_error("valves", "send", err, t_ns)
 
     # -- update -----------------------------------------------------------------------------
     def _inputs(self, t_ns: int, t_s: float) -> Inputs:

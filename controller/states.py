@@ -53,6 +53,7 @@ class Fault(IntEnum):
     PRESSURE_LIMIT = 8
     CYCLE_OVERRUN = 9
     INTERNAL = 10
+    BUS_ERROR = 11
 
 
 @dataclass(frozen=True, slots=True)

@@ -52,7 +52,7 @@ def test_systemd_unit() -> None:
     assert svc["User"] == "hil"
     assert svc["ExecStartPre"].endswith("hil doctor --config /etc/hil/rig.toml")
     assert svc["ExecStart"].endswith("hil controller --config /etc/hil/rig.toml")
-    assert svc["Restart"] == "on-failure"
+    assert svc["Restart"] == "no"  # a restart would move the rig without an operator
     assert int(unit["Unit"]["StartLimitBurst"]) > 0
     caps = {"CAP_SYS_NICE", "CAP_IPC_LOCK", "CAP_NET_RAW"}
     assert set(svc["AmbientCapabilities"].split()) == caps

@@ -68,6 +68,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"error: {err}", file=sys.stderr)
         return 1
+    except Exception as err:  # a CAN driver's error (python-can's CanError) and the like
+        if args.debug or not _is_bus_error(err):
+            raise
+        print(f"error: CAN bus: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
+
+
+def _is_bus_error(err: Exception) -> bool:
+    """python-can's `CanError` family, without importing python-can for every command."""
+    can = sys.modules.get("can")
+    return can is not None and isinstance(err, can.CanError)
 
 
 if __name__ == "__main__":  # pragma: no cover

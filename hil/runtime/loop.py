@@ -59,13 +59,28 @@ class LoopStats:
     peer_lost: bool = False
 
 
+def bus_failed(node: Node, name: str, err: BaseException, t_ns: int) -> None:
+    """A ``recv`` that raised: the node's ``on_bus_error`` (the controller latches a fault),
+    or, for a node without one, the error itself."""
+    handler = getattr(node, "on_bus_error", None)
+    if handler is None:
+        raise err
+    handler(name, "recv", err, t_ns)
+
+
 def drain(node: Node, t_ns: int) -> int:
-    """Hand every frame waiting on the node's buses to it, without blocking; returns the count."""
+    """Hand every frame waiting on the node's buses to it, without blocking; returns the count.
+
+    A bus whose ``recv`` raises (`can.CanError`, `OSError`) goes to `bus_failed`.
+    """
     n = 0
     for name, bus in node.buses.items():
-        while (msg := bus.recv(0.0)) is not None:
-            node.on_frame(name, msg, t_ns)
-            n += 1
+        try:
+            while (msg := bus.recv(0.0)) is not None:
+                node.on_frame(name, msg, t_ns)
+                n += 1
+        except (can.CanError, OSError) as err:
+            bus_failed(node, name, err, t_ns)
     return n
 
 
@@ -83,7 +98,11 @@ def wait_for(
         while missing:
             # past the deadline this is still a non-blocking read: a frame already waiting
             # is never missed because the process was descheduled
-            msg = bus.recv(max(0.0, deadline - time.monotonic()))
+            try:
+                msg = bus.recv(max(0.0, deadline - time.monotonic()))
+            except (can.CanError, OSError) as err:
+                bus_failed(node, name, err, t_ns)
+                return False
             if msg is None:
                 return False
             node.on_frame(name, msg, t_ns)

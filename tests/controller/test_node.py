@@ -403,3 +403,64 @@ def test_a_press_while_the_cause_holds_is_not_kept_for_later() -> None:
     )
     assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.ESTOP)
     assert [m for _, m, _ in tr].count("RUNNING") == 1, tr
+
+
+class _FailingBus:
+    """A node's bus whose ``send`` or ``recv`` raises like SocketCAN's ENOBUFS / ENETDOWN
+    while ``failing`` is set (wraps the real in-process bus)."""
+
+    def __init__(self, inner: Any, what: str) -> None:
+        self.inner, self.what, self.failing = inner, what, False
+        self.sent_while_failing = 0
+
+    def send(self, msg: Any, timeout: float | None = None) -> None:
+        if self.failing and self.what == "send":
+            import can
+
+            raise can.CanOperationError("Failed to transmit: No buffer space available", 105)
+        self.inner.send(msg, timeout)
+
+    def recv(self, timeout: float | None = None) -> Any:
+        if self.failing and self.what == "recv":
+            import can
+
+            raise can.CanOperationError("Error receiving: Network is down", 100)
+        return self.inner.recv(timeout)
+
+    def shutdown(self) -> None:
+        self.inner.shutdown()
+
+
+@pytest.mark.parametrize(("bus", "what"), [("valves", "send"), ("sensors", "recv")])
+def test_a_failing_bus_latches_bus_error_and_the_valves_are_disabled(bus: str, what: str) -> None:
+    """`send`/`recv` raising (TX queue full, bus-off, interface down) was an exception out of
+    the loop (the node died with the valves last enabled); now a latched FAULT BUS_ERROR
+    naming it, and once the bus works again the commands are spool 0, disabled."""
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    rec = MemoryRecorder()
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    flaky = _FailingBus(ctl.buses[bus], what)
+    ctl.buses = {**ctl.buses, bus: flaky}  # type: ignore[dict-item]
+    try:
+        for k in range(120):
+            flaky.failing = 60 <= k < 63
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * PERIOD, 0.01)
+                node.cycle(k, k * PERIOD)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.BUS_ERROR)
+    assert f"{bus} bus: {what} failed (CanOperationError" in ctl.fault_detail
+    t_fault = next(t for t, m, _ in ctl.transitions if m == "FAULT")
+    assert t_fault == pytest.approx(60 * PERIOD / 1e9)
+    sent = _valve_frames(ctl, rec)
+    for k in range(64, 120):  # the bus works again: disabled commands only
+        cmds = [v for v in sent[k] if v["name"].startswith("VALVE_CMD")]
+        assert len(cmds) == 4 and all(v["Enable"] == 0 and v["SpoolSetpoint"] == 0 for v in cmds)
+    assert sum("BUS_ERROR" in e[3] for e in rec.events) == 1  # one event, not one per cycle
+    # the emulated drivers end disabled (their watchdog, or the disable commands)
+    assert all(d.state.name != "ENABLED" for d in emu.drivers)

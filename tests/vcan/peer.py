@@ -10,6 +10,7 @@ and prints ``SENT <count>``.  Imports python-can only (start-up is slow in the V
 from __future__ import annotations
 
 import argparse
+import socket
 import sys
 from typing import Final
 
@@ -54,6 +55,23 @@ def _send(bus: can.BusABC, count: int) -> int:
     return 0
 
 
+def _room_for_all(bus: can.BusABC) -> None:
+    """A receive buffer for the whole sequence: in a loaded VM the receiver may not run for
+    the time the sender takes, and the kernel drops what does not fit (seen: 38 of 200 frames
+    lost with the default buffer). ``SO_RCVBUFFORCE`` as root (the VM), else ``SO_RCVBUF``."""
+    sock = getattr(bus, "socket", None)
+    if sock is None:
+        return
+    for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        if option is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, 4 << 20)
+            return
+        except OSError:
+            continue
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the peer; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m tests.vcan.peer")
@@ -63,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     can_filters = [{"can_id": BASE_ID, "can_mask": ID_MASK, "extended": False}]
     with can.Bus(interface="socketcan", channel=args.channel, can_filters=can_filters) as bus:
+        if args.role == "recv":
+            _room_for_all(bus)
         print("READY", flush=True)
         if args.role == "recv":
             return _recv(bus, args.count)

@@ -38,7 +38,8 @@ def run_args(out: Path, duration: float) -> list[str]:
 
 
 def node_pids(out: Path) -> list[int]:
-    """Live processes whose command line names ``out`` (the nodes of that run)."""
+    """Live node processes (``hil controller``/``hil emulator``) whose command line names
+    ``out``: the nodes of that run, not its launcher (``hil run``, which names it too)."""
     pids = []
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
@@ -47,7 +48,8 @@ def node_pids(out: Path) -> list[int]:
             argv = (proc / "cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if b"hil.cli.main" in argv and str(out).encode() in argv:
+        node = b"controller" in argv or b"emulator" in argv
+        if node and b"hil.cli.main" in argv and str(out).encode() in argv:
             pids.append(int(proc.name))
     return pids
 
