@@ -241,11 +241,13 @@ class ControllerNode:
         # the Inputs of a cycle (immutable), one per combination seen: built once each
         self._inputs_seen: dict[tuple[bool, bool, Fault, bool, bool], Inputs] = {}
         self._duration_ns = round(scenario.duration_s * 1e9)
-        self._startup_deadline_ns = round((scenario.duration_s + STARTUP_ALLOWANCE_S) * 1e9)
+        self._allowance_ns = round(STARTUP_ALLOWANCE_S * 1e9)
+        self._startup_deadline_ns = self._duration_ns + self._allowance_ns
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
         self.reset_requested = False
         self.safe_cycles = 0
         self.t_run_ns: int | None = None  # when RUNNING began: the scenario's time zero
+        self.runs = 0  # times RUNNING was entered (a reset starts the scenario over)
         self.tracking = TrackingStats(self.n)
         # a task-space scenario: the coupled law (controller.redundancy), orientation tracking
         self.targets, self.orientation = task_controller(rig, scenario, params, self.period_ns)
@@ -496,6 +498,15 @@ class ControllerNode:
             elif not valves_enabled:
                 i = next(i for i, v in enumerate(states) if v != ENABLED)
                 fault, detail = Fault.VALVE_FAULT, f"{self.status[i]}: state {states[i]:g}"
+        elif fault is Fault.NONE and self.mode is Mode.FAULT:
+            # what a reset needs of the valve side: every driver heard, none in FAULT (a
+            # healthy one leaves it on the disable commands FAULT sends every cycle)
+            if not valves_valid:
+                name = self.status[next(i for i, v in enumerate(states) if v is None)]
+                fault, detail = Fault.VALVE_TIMEOUT, f"{name}: {_reason(vp, name)}"
+            elif VALVE_FAULT_STATE in states:
+                i = states.index(VALVE_FAULT_STATE)
+                fault, detail = Fault.VALVE_FAULT, f"{self.status[i]}: state {states[i]:g}"
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
         # (the DBC: a lost ESTOP frame counts as STOP); before that it only blocks start-up
         stop_s, stop_v = _signal(sp, "ESTOP", "StopRequest"), _signal(vp, "ESTOP", "StopRequest")
@@ -585,11 +596,17 @@ class ControllerNode:
         return t_ns >= self._startup_deadline_ns
 
     def _on_transition(self, t_ns: int, mode: Mode, fault: Fault) -> None:
-        if mode is Mode.RUNNING:
+        if mode is Mode.RUNNING:  # the scenario (and its time tau) starts here, after a reset too
             self._rows = law.initial_rows(self.n, self.params)
             self._law_k = 0
-            if self.t_run_ns is None:
-                self.t_run_ns = t_ns
+            self.t_run_ns = t_ns
+            self.runs += 1
+        elif self.mode is Mode.FAULT and mode is Mode.WAIT_SENSORS:  # reset: start over
+            # from tau = 0 once RUNNING again (not from the time the fault left it at, which
+            # put a step of the whole reference into the law), with the run's time and its
+            # start-up allowance counted from the reset
+            self.t_run_ns = None
+            self._startup_deadline_ns = t_ns + self._duration_ns + self._allowance_ns
         level = "ERROR" if mode is Mode.FAULT else "INFO"
         text = f"{self.mode.name} -> {mode.name}"
         if mode is Mode.FAULT:
@@ -708,7 +725,7 @@ class ControllerNode:
             "mode": self.mode.name,
             "fault": self.fault.name,
             "fault_detail": self.fault_detail,
-            "started": self.t_run_ns is not None,  # RUNNING was reached at least once
+            "started": self.runs > 0,  # RUNNING was reached at least once
             "law_calls": self.law_calls,
             "frames_sent": self.frames_sent,
             "frames_received": self.frames_received,

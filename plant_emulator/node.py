@@ -13,8 +13,8 @@ One cycle at step ``k`` (time ``t_k = k T``), the emulator's read -> update -> w
    targets ``transport_delay`` steps late (default 1: the same one-sample delay as the
    offline simulation and the controller's delay compensation) and the scenario's load force
    at the middle of the interval, in
-   scenario time: zero is the cycle whose heartbeat first said ``State = RUNNING`` (before
-   that the load is its value at rest);
+   scenario time: zero is the cycle whose heartbeat said ``State = RUNNING`` after another
+   state (before that the load is its value at rest; after a reset it starts over);
 3. write: sensor frames of the state at ``t_k`` and the valves' status.
 """
 
@@ -151,6 +151,7 @@ class EmulatorNode:
         self.internal_force_max_n = 0.0
         self.F_rest: list[float] = F0.tolist()
         self.load_t0_ns: int | None = None  # scenario time zero (the controller's RUNNING)
+        self._hb_state: int | None = None  # the last heartbeat's State
         self.supply_factor = 1.0
         self.spool_limit = rig.valve.spool_limit
         self.drivers = [DriverState() for _ in range(self.n)]
@@ -236,17 +237,19 @@ class EmulatorNode:
             self._heartbeat(t_ns)
 
     def _heartbeat(self, t_ns: int) -> None:
-        """The controller's state: SAFE ends the run, the first RUNNING starts the load."""
+        """The controller's state: SAFE ends the run, each start of RUNNING starts the load."""
         hb = self.parser.values("CTRL_HEARTBEAT")
         if hb is None:
             return
         state = int(hb["State"])
         if state == SAFE and self.safe_since_step is None:
             self.safe_since_step = self.step_k
-        if state == RUNNING and self.load_t0_ns is None:
-            # the controller's scenario time zero: the cycle that sent this heartbeat
+        if state == RUNNING and self._hb_state != RUNNING:
+            # the controller's scenario time zero: the cycle that sent this heartbeat (after
+            # a reset the controller starts its scenario over, and so does the load)
             self.load_t0_ns = t_ns - self.period_ns if self.lockstep else t_ns
             self.rec.event(t_ns, "INFO", "scenario", "controller RUNNING: load starts")
+        self._hb_state = state
 
     def cycle(self, step: int, t_ns: int) -> None:
         """Drivers, plant over the last period, then the sensor and status frames."""

@@ -344,7 +344,7 @@ def test_stopping_a_listen_only_or_faulted_controller_sends_nothing() -> None:
 
 
 def _pair_with_panel(
-    faults: str, steps: int, panel: Any
+    faults: str, steps: int, panel: Any, rec: MemoryRecorder | None = None
 ) -> tuple[ControllerNode, list[tuple[float, str, str]]]:
     """The paper pair over the in-process bus, with an operator panel on the valves bus:
     ``panel(k)`` returns the ResetRequest to send before cycle ``k`` (None: no frame)."""
@@ -356,7 +356,8 @@ def _pair_with_panel(
     emu = EmulatorNode(
         RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse([faults])
     )
-    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    ctl.emulator = emu  # type: ignore[attr-defined]  # for the tests' eyes only
     tx = net.bus("valves")
     packer = Packer(ctl.db["valves"])
     try:
@@ -464,3 +465,33 @@ def test_a_failing_bus_latches_bus_error_and_the_valves_are_disabled(bus: str, w
     assert sum("BUS_ERROR" in e[3] for e in rec.events) == 1  # one event, not one per cycle
     # the emulated drivers end disabled (their watchdog, or the disable commands)
     assert all(d.state.name != "ENABLED" for d in emu.drivers)
+
+
+def test_after_a_reset_the_scenario_starts_over() -> None:
+    """The reference after a reset was the one of the time the fault left it at (a step of up
+    to the reference's whole amplitude); now RUNNING starts the scenario at tau = 0, and the
+    emulator's load starts over with it."""
+    rec = MemoryRecorder()
+    ctl, tr = _pair_with_panel(
+        "estop@0.5-0.7", 600, lambda k: (1 if 450 <= k < 500 else 0) if k % 10 == 0 else None, rec
+    )
+    t_second = [t for t, m, _ in tr if m == "RUNNING"][1]
+    assert ctl.t_run_ns == round(t_second * 1e9) and ctl.runs == 2
+    states = [r for topic, _, r in rec.records if topic == "/controller/state"]
+    after = [r for r in states if r["t"] >= t_second - 1e-9]
+    assert after[0]["tau"] == pytest.approx(0.0, abs=1e-12)
+    assert after[0]["y_ref"] == pytest.approx(states[0]["y_ref"])  # the scenario's start again
+    emu = ctl.emulator  # type: ignore[attr-defined]
+    assert emu.load_t0_ns == round(t_second * 1e9)  # the cycle that sent the heartbeat
+
+
+def test_a_reset_is_refused_while_a_valve_driver_is_unheard() -> None:
+    """VALVE_STATUS_1 lost for good: a press at 0.6 s was accepted (READY then enabled all four
+    valves, the unheard one too); the valve side must be healthy for a reset."""
+    ctl, tr = _pair_with_panel(
+        "dropout:VALVE_STATUS_1@0.3",
+        500,
+        lambda k: (1 if 300 <= k < 350 else 0) if k % 10 == 0 else None,
+    )
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.VALVE_TIMEOUT)
+    assert [m for _, m, _ in tr] == ["WAIT_SENSORS", "READY", "RUNNING", "FAULT"], tr
