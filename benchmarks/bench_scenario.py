@@ -93,7 +93,7 @@ def main() -> None:
     ctl = result["controller"]
     steps = ctl["loop"]["steps"]
     sim = steps * cfg.loop.period_ns / 1e9
-    size = sum(p.stat().st_size for p in out.glob("*.mcap"))
+    size = sum((out / f"{n}.mcap").stat().st_size for n in logs)
     print(
         f"bench_scenario: paper scenario {args.duration:g} s, 4 legs, lockstep, in-process buses, "
         f"logging {'off' if args.no_log else 'on'}; {machine()}"

@@ -128,6 +128,26 @@ def realtime_settings(cfg: NodeConfig) -> RealtimeSettings:
     )
 
 
+def keep_previous(path: Path) -> Path | None:
+    """Move a previous run's file at ``path`` aside, so a new run never overwrites it.
+
+    ``controller.mcap`` becomes ``controller.<its UTC modification time>.mcap`` (``-2``,
+    ``-3`` ... if that exists too): a restarted node or a second commissioning step keeps
+    the log of the run before. Only a regular file is moved (not a link, a device or a
+    folder). Returns the new name, or None when there was nothing to keep.
+    """
+    if path.is_symlink() or not path.is_file():
+        return None
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(path.stat().st_mtime))
+    target = path.with_name(f"{path.stem}.{stamp}{path.suffix}")
+    n = 2
+    while target.exists():
+        target = path.with_name(f"{path.stem}.{stamp}-{n}{path.suffix}")
+        n += 1
+    path.rename(target)
+    return target
+
+
 def open_log(
     cfg: NodeConfig,
     node_name: str,
@@ -149,6 +169,7 @@ def open_log(
     folder = out if out is not None else Path(cfg.log.dir)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{node_name}.mcap"
+    keep_previous(path)  # the last run's log is kept, renamed with its time
     writer = LogWriter(path, process=True, pumped=pumped)  # serialised off the loop's GIL
     writer.add_metadata(
         "run", {"node": node_name, "version": __version__, "command": " ".join(sys.argv), **meta}

@@ -17,6 +17,7 @@ from hil.session import (
     LOG_NOT_READY,
     apply_and_report,
     close_logs,
+    keep_previous,
     open_log,
     print_ready,
     print_summary,
@@ -67,6 +68,7 @@ def serve(
         "stopped_by_signal": stop.is_set(),
     }
     if cfg.log.enabled:
+        keep_previous(out / f"{name}-summary.json")
         (out / f"{name}-summary.json").write_text(json.dumps(summary, indent=2))
     print_summary(summary)
     if close_error is not None:  # the summary is out: now the log's failure, one line

@@ -24,7 +24,14 @@ from hil.nodeconfig import NodeConfig
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.runtime.signals import StopSignals
 from hil.runtime.supervisor import Supervisor
-from hil.session import apply_and_report, close_logs, load_inputs, open_log, run_embedded
+from hil.session import (
+    apply_and_report,
+    close_logs,
+    keep_previous,
+    load_inputs,
+    open_log,
+    run_embedded,
+)
 from plant_emulator.faults import FaultPlan
 
 
@@ -175,6 +182,7 @@ def _run(args: argparse.Namespace) -> int:
         "duration_s": scenario.duration_s,
         **result,
     }
+    keep_previous(Path(out) / "summary.json")
     (Path(out) / "summary.json").write_text(json.dumps(summary, indent=2))
     if args.json:
         print(json.dumps(summary, indent=2))

@@ -7,7 +7,9 @@ one node part-way to see how the other reacts.
 
 from __future__ import annotations
 
+import os
 import threading
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -359,3 +361,33 @@ def test_a_real_time_embedded_run_waits_for_its_logs_first() -> None:
     cfg = with_changes(cfg, loop={"mode": "lockstep"})
     run_embedded(cfg, RIG, load_scenario("paper", RIG.n_legs, 0.05), {"controller": Log(True)})
     assert "sync" not in order  # lockstep: deterministic whatever the writers do
+
+
+def test_a_second_run_keeps_the_first_runs_log(tmp_path: Path) -> None:
+    """Every run wrote <node>.mcap afresh: a restarted node or the next commissioning step
+    overwrote the log of the run before. It is now kept, renamed with its time."""
+    from hil.session import keep_previous
+
+    log = tmp_path / "controller.mcap"
+    log.write_bytes(b"first run")
+    os.utime(log, (0, 86400.5))  # 1970-01-02 00:00:00 UTC
+    kept = keep_previous(log)
+    assert kept == tmp_path / "controller.19700102T000000Z.mcap"
+    assert kept.read_bytes() == b"first run" and not log.exists()
+    log.write_bytes(b"second run")
+    os.utime(log, (0, 86400.5))
+    assert keep_previous(log) == tmp_path / "controller.19700102T000000Z-2.mcap"
+    assert keep_previous(log) is None  # nothing left to keep
+    (tmp_path / "link.mcap").symlink_to("/dev/null")
+    assert keep_previous(tmp_path / "link.mcap") is None  # links and devices stay
+
+
+def test_hil_run_twice_into_one_folder_loses_nothing(tmp_path: Path) -> None:
+    from hil.cli.main import main
+
+    for _ in range(2):
+        assert main(["run", "--duration", "0.1", "--bus", "virtual", "--out", str(tmp_path)]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert len([n for n in names if n.startswith("controller.")]) == 2
+    assert len([n for n in names if n.startswith("emulator.")]) == 2
+    assert len([n for n in names if n.startswith("summary.")]) == 2

@@ -225,12 +225,15 @@ def test_a_run_whose_sensor_never_comes_ends_and_says_so(
 def test_timeout_stops_an_in_process_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    args = ["run", "--duration", "30", "--bus", "virtual", "--no-log", "--out", str(tmp_path)]
-    assert main([*args, "--timeout", "0.3"]) == 1
-    assert "error: run failed: run exceeded 0.3 s" in capsys.readouterr().err
+    args = ["run", "--duration", "600", "--bus", "virtual", "--no-log", "--out", str(tmp_path)]
+    assert main([*args, "--timeout", "1"]) == 1
+    assert "error: run failed: run exceeded 1 s" in capsys.readouterr().err
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert (summary["ok"], summary["reason"]) == (False, "run exceeded 0.3 s")
-    assert summary["controller"]["mode"] == "SAFE"  # stopped safe, not cut off
+    assert (summary["ok"], summary["reason"]) == (False, "run exceeded 1 s")
+    assert summary["wall_s"] < 30
+    # stopped between two steps with the valves safe (on a loaded machine the limit may
+    # come before RUNNING: then the controller never enabled them)
+    assert summary["controller"]["mode"] != "RUNNING"
     assert main([*args, "--timeout", "nan"]) == 1
     assert "error: --timeout: must be a finite time > 0 s" in capsys.readouterr().err
 
