@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -87,17 +88,23 @@ def node_config(args: argparse.Namespace) -> NodeConfig:
     if args.duration is not None:
         scenario["duration"] = check_duration_s(args.duration, "--duration")
     changes: dict[str, Any] = {"loop": loop, "scenario": scenario}
+    # --bus / --interface override the channel and interface only: the config's bit rates,
+    # CAN FD and the rest of each bus table stay
     if args.bus and args.bus != "virtual":
         valves, sensors = split_channels(args.bus)
-        iface = args.interface or "socketcan"
+
+        def on(bus: BusConfig, channel: str) -> BusConfig:
+            iface = args.interface or ("socketcan" if bus.interface == "virtual" else bus.interface)
+            return replace(bus, interface=iface, channel=channel)
+
         changes["buses"] = {
-            "valves": BusConfig(iface, valves),
-            "sensors": BusConfig(iface, sensors),
+            "valves": on(cfg.buses.valves, valves),
+            "sensors": on(cfg.buses.sensors, sensors),
         }
     elif args.bus == "virtual":
         changes["buses"] = {
-            "valves": BusConfig("virtual", "valves"),
-            "sensors": BusConfig("virtual", "sensors"),
+            "valves": replace(cfg.buses.valves, interface="virtual", channel="valves"),
+            "sensors": replace(cfg.buses.sensors, interface="virtual", channel="sensors"),
         }
     log: dict[str, Any] = {}
     if args.no_log:
