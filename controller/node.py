@@ -33,7 +33,7 @@ import numpy as np
 
 from controller import law, safety
 from controller.states import Fault, Inputs, Mode, outputs_enabled, transition
-from hil.can.database import load_bus
+from hil.can.database import consumed_ids, load_bus
 from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
@@ -155,6 +155,7 @@ class ControllerNode:
         self.n = rig.n_legs
         self.period_ns = cfg.loop.period_ns
         self.db = {"valves": load_bus("valves"), "sensors": load_bus("sensors")}
+        self._rx_ids = {bus: consumed_ids(db, "controller") for bus, db in self.db.items()}
         self.packer = Packer(self.db["valves"])
         self.pos = [f"POS_{i + 1}" for i in range(self.n)]
         self.pres = [f"PRES_{i + 1}" for i in range(self.n)]
@@ -324,7 +325,13 @@ class ControllerNode:
         return ids
 
     def on_frame(self, bus: str, msg: can.Message, t_ns: int) -> None:
-        """Check one frame; only frames that pass are stored (decoded) by the parser."""
+        """Check one frame; only frames that pass are stored (decoded) by the parser.
+
+        A frame whose ID the node does not consume (other traffic on the bus, where the
+        interface cannot filter below python-can) is ignored: not logged, not counted.
+        """
+        if msg.arbitration_id not in self._rx_ids[bus]:
+            return
         self.rec.frame(bus, msg, t_ns, False)
         self.frames_received += 1
         parser = self.parser[bus]

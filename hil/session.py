@@ -23,7 +23,7 @@ from controller import law
 from controller.node import ControllerNode
 from hil import __version__
 from hil.can.bus import can_filters, open_bus
-from hil.can.database import load_bus, shipped_files
+from hil.can.database import consumed_ids, load_bus, shipped_files
 from hil.can.membus import MemoryNetwork
 from hil.config import DEFAULT_RIG, RigParams, default_rig_bytes, load_rig
 from hil.nodeconfig import ROLES, NodeConfig, with_changes
@@ -45,15 +45,7 @@ LOCKSTEP_PUMP_STEPS = 10
 
 def rx_ids(node_kind: str) -> dict[str, set[int]]:
     """Frame IDs each bus of a node consumes (its receive filters)."""
-    out: dict[str, set[int]] = {}
-    for role in ROLES:
-        db = load_bus(role)
-        if node_kind == "controller":
-            ids = {m.frame_id for m in db.messages if m.senders and "CTRL" not in m.senders}
-        else:  # the emulator plays every device but the controller
-            ids = {m.frame_id for m in db.messages if m.senders and "CTRL" in m.senders}
-        out[role] = ids
-    return out
+    return {role: set(consumed_ids(load_bus(role), node_kind)) for role in ROLES}
 
 
 def open_node_buses(cfg: NodeConfig, node_kind: str) -> dict[str, can.BusABC]:

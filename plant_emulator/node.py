@@ -29,7 +29,7 @@ from typing import Any
 import can
 import numpy as np
 
-from hil.can.database import load_bus
+from hil.can.database import consumed_ids, load_bus
 from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
@@ -107,6 +107,7 @@ class EmulatorNode:
         self.period_s = self.period_ns / 1e9
         self.lockstep = cfg.loop.mode == "lockstep"
         self.db = {"valves": load_bus("valves"), "sensors": load_bus("sensors")}
+        self._rx_ids = {bus: consumed_ids(db, "emulator") for bus, db in self.db.items()}
         self.packer = {name: Packer(db) for name, db in self.db.items()}
         self.cmd_names = [f"VALVE_CMD_{i + 1}" for i in range(self.n)]
         self.status_names = [f"VALVE_STATUS_{i + 1}" for i in range(self.n)]
@@ -213,7 +214,10 @@ class EmulatorNode:
         return self._expect_cmds_hb if (step - 1) % self.hb_every == 0 else self._expect_cmds
 
     def on_frame(self, bus: str, msg: can.Message, t_ns: int) -> None:
-        """Check a received frame; a valid valve command is kept for the drivers."""
+        """Check a received frame; a valid valve command is kept for the drivers. A frame of
+        an ID no emulated device consumes is ignored (as `ControllerNode.on_frame`)."""
+        if msg.arbitration_id not in self._rx_ids[bus]:
+            return
         self.rec.frame(bus, msg, t_ns, False)
         counters = self.counters
         counters.frames_received += 1

@@ -102,10 +102,16 @@ def _describe(cfg: BusConfig, err: BaseException) -> str:
     return f"cannot open CAN bus {cfg.name}: {text}{hint}"
 
 
-def open_bus(cfg: BusConfig, receive_ids: Iterable[int]) -> can.BusABC:
-    """Open the bus of ``cfg`` receiving only the frame IDs ``receive_ids``.
+#: Interfaces whose receive filters work below python-can (the frames never reach `recv`).
+KERNEL_FILTERING = frozenset({"socketcan"})
 
-    IDs up to 0x7FF are matched as 11-bit identifiers, larger ones as 29-bit. The caller owns
+
+def open_bus(cfg: BusConfig, receive_ids: Iterable[int]) -> can.BusABC:
+    """Open the bus of ``cfg`` for a node consuming the frame IDs ``receive_ids``.
+
+    On SocketCAN they become the socket's kernel filters (IDs up to 0x7FF matched as 11-bit
+    identifiers, larger ones as 29-bit); other interfaces are opened unfiltered (see below)
+    and the node ignores foreign IDs itself. The caller owns
     the bus: use it as a context manager or call ``shutdown()``.
 
     Raises
@@ -116,7 +122,12 @@ def open_bus(cfg: BusConfig, receive_ids: Iterable[int]) -> can.BusABC:
         Unknown interface name, missing driver or device, no permission, any other failure.
     """
     cfg.validate()
-    filters = can_filters(receive_ids)
+    # python-can filters in the kernel for SocketCAN only; elsewhere (pcan, kvaser with more
+    # than one filter, virtual, ...) in software, inside `recv`, which then returns None for
+    # a dropped frame even with frames still queued: a non-blocking drain would stop early
+    # and leave the node's frames to age in the queue. There the node ignores foreign IDs
+    # itself (`on_frame`), and the bus is opened unfiltered.
+    filters = can_filters(receive_ids) if cfg.interface in KERNEL_FILTERING else None
     kwargs: dict[str, Any] = {
         "interface": cfg.interface,
         "channel": cfg.channel,

@@ -469,3 +469,11 @@ def choice_value(db: Database, message: str, signal: str, label: str) -> int:
             return int(value)
     known = ", ".join(str(c) for c in (sig.choices or {}).values()) or "none"
     raise DbcError(f"{message}.{signal} has no value {label!r} (known: {known})")
+
+
+def consumed_ids(db: Database, node_kind: str) -> frozenset[int]:
+    """Frame IDs of ``db`` that a node consumes: the controller every device's frames (the
+    senders other than ``CTRL``), the emulator the controller's (it plays every device)."""
+    if node_kind == "controller":
+        return frozenset(m.frame_id for m in db.messages if m.senders and "CTRL" not in m.senders)
+    return frozenset(m.frame_id for m in db.messages if m.senders and "CTRL" in m.senders)

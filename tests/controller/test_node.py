@@ -495,3 +495,24 @@ def test_a_reset_is_refused_while_a_valve_driver_is_unheard() -> None:
     )
     assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.VALVE_TIMEOUT)
     assert [m for _, m, _ in tr] == ["WAIT_SENSORS", "READY", "RUNNING", "FAULT"], tr
+
+
+def test_frames_of_ids_the_controller_does_not_consume_are_ignored() -> None:
+    """Foreign traffic on an unfiltered bus (PCAN): not logged, not counted as rejected (an
+    error frame at 0x080 was counted as a rejected CTRL_HEARTBEAT-sized UNKNOWN_ID)."""
+    import can
+
+    net = MemoryNetwork()
+    rec = MemoryRecorder()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    try:
+        for fid in (0x123, 0x080, 0x7FF):
+            ctl.on_frame("sensors", can.Message(arbitration_id=fid, is_extended_id=False), 0)
+        pos = ctl.db["sensors"].get_message_by_name("POS_1").frame_id
+        bad = can.Message(arbitration_id=pos, data=b"\0" * 3, is_extended_id=False)
+        ctl.on_frame("sensors", bad, 0)  # a frame it consumes, of the wrong length
+    finally:
+        close_all(ctl.buses.values())
+    assert ctl.frames_received == 1 and ctl.rejected == {"BAD_DLC": 1}
+    assert len(rec.frames) == 1

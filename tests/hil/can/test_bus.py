@@ -11,6 +11,7 @@ from hil.can.bus import BusConfig, can_filters, open_bus, start_periodic
 from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.errors import BusError, ConfigError
+from hil.runtime.loop import close_all
 from hil.units import load_dataclass
 
 
@@ -18,21 +19,24 @@ def frame(i: int) -> can.Message:
     return can.Message(arbitration_id=i, data=b"\x01\x02", is_extended_id=i > 0x7FF)
 
 
-def test_two_buses_on_one_channel_exchange_frames_and_filters_drop_others():
+def test_two_buses_on_one_channel_exchange_frames() -> None:
+    """On an interface that filters in software (python-can's virtual) the bus is opened
+    unfiltered (see the drain test below): every frame arrives, the node picks its own."""
     with (
         open_bus(BusConfig("virtual", "t-exchange"), []) as tx,
         open_bus(BusConfig("virtual", "t-exchange"), [0x101, 0x1ABCDE]) as rx,
     ):
+        assert rx.filters is None
         for i in (0x100, 0x101, 0x102, 0x1ABCDE):
             tx.send(frame(i))
-        got = [rx.recv(0.2) for _ in range(2)]
+        got = [rx.recv(0.2) for _ in range(4)]
         assert [(m.arbitration_id, m.is_extended_id) for m in got if m] == [
+            (0x100, False),
             (0x101, False),
+            (0x102, False),
             (0x1ABCDE, True),
         ]
         assert rx.recv(0.05) is None
-        rx.send(frame(0x101))  # tx receives nothing (send-only node)
-        assert tx.recv(0.05) is None
 
 
 def test_receive_own_messages():
@@ -121,3 +125,36 @@ def test_periodic_send_with_refresher_keeps_counter_and_crc_valid(valves_db):
     assert results == [FrameResult.OK] * 5
     with pytest.raises(BusError, match="period must be > 0"):
         start_periodic(tx, msg, 0.0)
+
+
+def test_a_non_blocking_drain_reaches_every_queued_frame_on_a_software_filtering_bus() -> None:
+    """python-can filters in software on most interfaces (pcan, virtual, ...): `recv(0)`
+    returned None at the first foreign frame it dropped, with the node's frames still queued
+    behind it (review: 1000 foreign frames/s left the controller ~1 s behind on PCAN). Such
+    buses are opened unfiltered; the node ignores foreign IDs itself."""
+    import uuid
+
+    from hil.runtime.loop import drain
+
+    channel = f"drain-{uuid.uuid4().hex[:8]}"
+    rx = open_bus(BusConfig("virtual", channel), [0x201])
+    tx = can.Bus(interface="virtual", channel=channel)
+    try:
+        assert rx.filters is None
+        for _ in range(5):
+            tx.send(can.Message(arbitration_id=0x123, data=b"\0" * 8, is_extended_id=False))
+        tx.send(can.Message(arbitration_id=0x201, data=b"\1" * 8, is_extended_id=False))
+
+        class Node:
+            def __init__(self) -> None:
+                self.buses = {"sensors": rx}
+                self.got: list[int] = []
+
+            def on_frame(self, bus: str, msg: can.Message, t_ns: int) -> None:
+                self.got.append(msg.arbitration_id)
+
+        node = Node()
+        drain(node, 0)  # type: ignore[arg-type]
+        assert 0x201 in node.got
+    finally:
+        close_all([rx, tx])
