@@ -34,6 +34,10 @@ from hil.session import (
 )
 from plant_emulator.faults import FaultPlan
 
+#: How long a node may take to stop (close its log) after SIGTERM before it is killed, s: a
+#: slow machine (the VM of the vcan tests, ~25x slower) needs more than a few seconds.
+STOP_GRACE_S = 30.0
+
 
 def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``hil run``."""
@@ -166,6 +170,7 @@ def _run(args: argparse.Namespace) -> int:
                 ("emulator", _node_argv("emulator", args, cfg, scenario.duration_s)),
             ],
             primary="controller",
+            grace_s=STOP_GRACE_S,
         )
         outcome = sup.run(timeout_s=args.timeout)
         result = {name: c.summary or {} for name, c in outcome.children.items()}

@@ -84,12 +84,22 @@ def drain(node: Node, t_ns: int) -> int:
     return n
 
 
+#: Longest single blocking read of `wait_for` when it also watches a stop event, s.
+WAIT_SLICE_S = 0.1
+
+
 def wait_for(
-    node: Node, expected: Mapping[str, frozenset[int]], t_ns: int, timeout_s: float
+    node: Node,
+    expected: Mapping[str, frozenset[int]],
+    t_ns: int,
+    timeout_s: float,
+    stop: threading.Event | None = None,
 ) -> bool:
     """Receive until every expected ID arrived on its bus or ``timeout_s`` passed (wall time).
 
-    Every frame received meanwhile is handed to the node. Returns True if all arrived.
+    Every frame received meanwhile is handed to the node. Returns True if all arrived. With
+    ``stop``, the wait is read in slices of `WAIT_SLICE_S` and ends (False) once it is set:
+    a node told to stop does not sit out a long lockstep timeout first.
     """
     deadline = time.monotonic() + timeout_s
     for name, ids in expected.items():
@@ -98,12 +108,16 @@ def wait_for(
         while missing:
             # past the deadline this is still a non-blocking read: a frame already waiting
             # is never missed because the process was descheduled
+            remaining = deadline - time.monotonic()
+            wait = max(0.0, remaining if stop is None else min(remaining, WAIT_SLICE_S))
             try:
-                msg = bus.recv(max(0.0, deadline - time.monotonic()))
+                msg = bus.recv(wait)
             except (can.CanError, OSError) as err:
                 bus_failed(node, name, err, t_ns)
                 return False
             if msg is None:
+                if stop is not None and remaining > WAIT_SLICE_S and not stop.is_set():
+                    continue  # a slice of the wait, not its end
                 return False
             node.on_frame(name, msg, t_ns)
             missing.discard(msg.arbitration_id)
@@ -141,7 +155,7 @@ def run_lockstep(
             wait = start_timeout_s  # the peer may still be starting up
         elif stats.peer_lost:
             wait = lost_timeout_s
-        if expected and not wait_for(node, expected, t_ns, wait):
+        if expected and not wait_for(node, expected, t_ns, wait, stop):
             stats.peer_timeouts += 1
             stats.peer_lost = True
         elif expected:

@@ -99,10 +99,11 @@ def test_a_signal_to_hil_run_stops_both_nodes_and_keeps_their_logs(
             pytest.fail("the run did not get under way")
         run.signal(signal.SIGTERM)
         s = printed_summary(run)
-        assert run.proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert run.proc.wait(timeout=120) == 128 + signal.SIGTERM
+        err = run.stderr()
     finally:
         run.close()
-    assert "error: run failed: stopped by SIGTERM" in run.stderr()
+    assert "error: run failed: stopped by SIGTERM" in err
     assert s["ok"] is False and s["reason"] == "stopped by SIGTERM"
     ctl, emu = s["controller"], s["emulator"]
     assert isinstance(ctl, dict) and isinstance(emu, dict)

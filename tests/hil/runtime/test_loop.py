@@ -99,3 +99,29 @@ def test_lockstep_waits_for_a_peer_that_is_still_starting() -> None:
     assert a.seen == [(k * PERIOD, k - 1) for k in range(1, 3)]
     for node in (a, b):
         node.buses["b"].shutdown()
+
+
+def test_a_lockstep_wait_ends_soon_after_stop_is_set() -> None:
+    """A node told to stop (SIGTERM) while waiting for a silent peer sat out the whole
+    lockstep timeout first (5 s in the VM's config: longer than the launcher's grace, so
+    it was killed, its log unfinished)."""
+    import threading
+    import time as _time
+
+    from hil.can.membus import MemoryNetwork
+    from hil.runtime.loop import wait_for
+
+    net = MemoryNetwork()
+
+    class Silent:
+        def __init__(self) -> None:
+            self.buses = {"sensors": net.bus("sensors")}
+
+        def on_frame(self, bus: str, msg: object, t_ns: int) -> None:
+            raise AssertionError("no frame was sent")
+
+    stop = threading.Event()
+    threading.Timer(0.2, stop.set).start()
+    t0 = _time.monotonic()
+    assert wait_for(Silent(), {"sensors": frozenset({0x201})}, 0, 10.0, stop) is False  # type: ignore[arg-type]
+    assert _time.monotonic() - t0 < 1.0
