@@ -76,6 +76,21 @@ def _not_the_input(out: str | None, src: str, flag: str) -> None:
         raise LogFileError(f"{flag}: {out} is the input log {src}; give another file")
 
 
+def _known_buses(log: LogFile, names: list[str] | None, flag: str) -> None:
+    """Refuse bus names the log has no frames of (it gave 'sent 0 frames' and exit 0)."""
+    if not names:
+        return
+    from hil.logs.schemas import frame_topic_bus
+
+    known = sorted(b for t in log.frame_topics() if (b := frame_topic_bus(t)) is not None)
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise LogFileError(
+            f"{flag}: no frames of bus {', '.join(unknown)} in {log.path} "
+            f"(buses: {', '.join(known) or 'none'})"
+        )
+
+
 def _common(p: argparse.ArgumentParser, dbc: bool = False) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument(
@@ -236,6 +251,7 @@ def _run_export(args: argparse.Namespace) -> int:
             counts = export_csv(log, args.csv, decoder=_decoder(args, log), tick=prog)
             figures: dict[str, Any] = {"dir": args.csv, "files": counts}
         else:
+            _known_buses(log, args.bus, "--bus")
             prog = _progress(args, "export", log.count(log.frame_topics()))
             n = export_candump(log, args.candump, buses=args.bus, tick=prog)
             figures = {"out": args.candump, "frames": n}
@@ -304,6 +320,7 @@ def _run_replay(args: argparse.Namespace) -> int:
     from hil.logs.replay import open_bus, replay
 
     with open_log(args.file) as log:
+        _known_buses(log, args.source, "--source")
         prog = _progress(args, "replay", log.count(log.frame_topics()))
         frames = (m for _b, m in log.frames(args.source))
         with open_bus(args.bus, args.interface) as bus:

@@ -116,6 +116,12 @@ def _retired(cfg_data: Any) -> Any:
 def recorded_config(log: LogFile) -> tuple[NodeConfig, RigParams]:
     """The node configuration and rig parameters a controller log was made with."""
     meta = log.metadata()
+    node = meta.get("run", {}).get("node")
+    if node is not None and node != "controller":
+        raise LogFileError(
+            f"{log.path}: a log of the {node} node; check-controller replays a controller's "
+            "log (controller.mcap)"
+        )
     try:
         cfg_data = json.loads(meta["config"]["node_config"])
     except (KeyError, json.JSONDecodeError) as err:
@@ -124,10 +130,13 @@ def recorded_config(log: LogFile) -> tuple[NodeConfig, RigParams]:
     attachments = {name: data for name, _media, data in log.attachments()}
     if DEFAULT_RIG not in attachments:
         raise LogFileError(f"{log.path}: no rig parameters attached")
-    rig_data = tomllib.loads(attachments[DEFAULT_RIG].decode())
-    for name, data in attachments.items():
-        if name.startswith("override-"):
-            rig_data = merge(rig_data, tomllib.loads(data.decode()))
+    try:
+        rig_data = tomllib.loads(attachments[DEFAULT_RIG].decode())
+        for name, data in attachments.items():
+            if name.startswith("override-"):
+                rig_data = merge(rig_data, tomllib.loads(data.decode()))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        raise LogFileError(f"{log.path}: the attached rig parameters do not read: {err}") from err
     rig = load_dataclass(RigParams, rig_data, "recorded rig")
     return cfg, rig
 

@@ -169,3 +169,31 @@ def test_bad_numbers_are_one_line_errors(
     assert done.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["replay", "--interface", "virtual", "--bus", "x", "--source", "nope"], "--source: no"),
+        (["export", "--candump", "{tmp}/x.log", "--bus", "nope"], "--bus: no frames of bus nope"),
+    ],
+)
+def test_a_bus_the_log_does_not_have_is_an_error(
+    sample: Sample, tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], says: str
+) -> None:
+    """It said 'sent 0 frames' / 'wrote 0 frames' and exit 0."""
+    args = [a.format(tmp=tmp_path) for a in argv]
+    assert main(["log", *args, str(sample.path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0]
+
+
+def test_check_controller_of_an_emulator_log_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It printed a FAIL with 12590 'mismatches'."""
+    assert main(["run", "--duration", "0.1", "--bus", "virtual", "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert main(["log", "check-controller", str(tmp_path / "emulator.mcap")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a log of the emulator node" in err[0]
