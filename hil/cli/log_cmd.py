@@ -102,8 +102,9 @@ def _common(p: argparse.ArgumentParser, dbc: bool = False) -> None:
             action="append",
             default=[],
             metavar="[BUS=]DBC",
-            help="DBC file to decode with, for one bus or (without BUS=) every bus; "
-            "default: the DBC files attached to the log",
+            help="DBC file to decode with: BUS=FILE replaces the attached DBC of that bus "
+            "(the others keep theirs), FILE alone replaces all; default: the DBC files "
+            "attached to the log",
         )
 
 
@@ -112,10 +113,13 @@ def _progress(args: argparse.Namespace, label: str, total: int) -> Progress:
 
 
 def _decoder(args: argparse.Namespace, log: LogFile) -> FrameDecoder:
-    from hil.logs.dbcs import decoder_from_attachments, parse_dbc_args
+    """The attached DBCs, with ``--dbc`` over them (`hil.logs.dbcs.overlay_dbc_args`)."""
+    from hil.logs.dbcs import decoder_from_attachments, overlay_dbc_args
+    from hil.logs.schemas import frame_topic_bus
 
     if args.dbc:
-        return parse_dbc_args(args.dbc)
+        buses = [b for t in log.frame_topics() if (b := frame_topic_bus(t)) is not None]
+        return overlay_dbc_args(args.dbc, log.attachments(), buses)
     return decoder_from_attachments(log.attachments())
 
 
@@ -139,13 +143,12 @@ def _add_info(cmds: _Sub) -> None:
 
 
 def _run_info(args: argparse.Namespace) -> int:
-    from hil.logs.dbcs import parse_dbc_args
     from hil.logs.info import format_summary, summarize
     from hil.logs.reader import open_log
 
     with open_log(args.file) as log:
         prog = _progress(args, "info", log.message_count)
-        decoder = parse_dbc_args(args.dbc) if args.dbc else None
+        decoder = _decoder(args, log) if args.dbc else None
         figures = summarize(log, decoder=decoder, after_s=args.after, tick=prog)
         prog.done()
     _print(args, figures, lambda: format_summary(figures))
@@ -245,6 +248,11 @@ def _run_export(args: argparse.Namespace) -> int:
 
     _not_the_input(args.csv, args.file, "--csv")
     _not_the_input(args.candump, args.file, "--candump")
+    if args.csv is not None and args.dbc:
+        raise LogFileError(
+            "--dbc: export --csv writes the decoded topics as the run logged them; to decode "
+            "with another DBC use `hil log decode --dbc BUS=FILE`"
+        )
     with open_log(args.file) as log:
         if args.csv is not None:
             prog = _progress(args, "export", log.message_count)

@@ -152,6 +152,41 @@ def parse_dbc_args(specs: Iterable[str]) -> FrameDecoder:
     return FrameDecoder(dbcs)
 
 
+def overlay_dbc_args(
+    specs: Iterable[str], attachments: Iterable[tuple[str, str, bytes]], buses: Iterable[str]
+) -> FrameDecoder:
+    """The log's attached DBCs with ``--dbc`` arguments over them.
+
+    ``BUS=PATH`` replaces the attached DBC(s) of that bus only (the other buses keep theirs);
+    a ``PATH`` without a bus replaces every attached DBC. ``BUS`` must be one of ``buses``
+    (the log's).
+
+    Raises
+    ------
+    DbcError
+        An unknown bus name, or a DBC that does not load.
+    """
+    specs = list(specs)
+    known = sorted(set(buses))
+    given: list[tuple[str | None, Any]] = []
+    for spec in specs:
+        bus, sep, path = spec.partition("=")
+        if not sep:
+            bus, path = "", spec
+        if bus and bus not in known:
+            raise DbcError(f"--dbc {spec}: the log has no bus {bus!r} (buses: {', '.join(known)})")
+        given.append((bus or None, load_dbc(path)))
+    if any(bus is None for bus, _ in given):
+        return FrameDecoder(given)
+    replaced = {bus for bus, _ in given}
+    kept = [
+        (bus_of_attachment(name), load_dbc_text(name, data.decode("utf-8", "replace")))
+        for name, media_type, data in attachments
+        if is_dbc_attachment(name, media_type) and bus_of_attachment(name) not in replaced
+    ]
+    return FrameDecoder([*kept, *given])
+
+
 def message_periods_s(decoder: FrameDecoder) -> Mapping[str, float | None]:
     """DBC cycle time of every message, in seconds (None if the DBC gives none)."""
     return {

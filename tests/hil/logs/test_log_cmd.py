@@ -11,7 +11,7 @@ from hil.cli.main import main
 from hil.logs.schemas import CONTROLLER_STATE_SCHEMA, CONTROLLER_STATE_TOPIC
 from hil.logs.writer import LogWriter
 
-from .conftest import SENSORS_DBC, Sample
+from .conftest import SENSORS_DBC, VALVES_DBC, Sample
 
 
 def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -46,7 +46,8 @@ def test_decode_to_file_and_compare(
     code, out, _ = _run(
         capsys, "log", "decode", str(sample.path), "--dbc", f"sensors={SENSORS_DBC}"
     )
-    assert code == 0 and all(json.loads(x)["message"] == "LEG_SENSORS" for x in out.splitlines())
+    names = {json.loads(x)["message"] for x in out.splitlines()}
+    assert code == 0 and {"LEG_SENSORS", "VALVE_CMD"} <= names  # valves keep their DBC
 
 
 def test_export_plot_recover(
@@ -197,3 +198,26 @@ def test_check_controller_of_an_emulator_log_says_so(
     assert main(["log", "check-controller", str(tmp_path / "emulator.mcap")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "a log of the emulator node" in err[0]
+
+
+def test_dbc_for_one_bus_keeps_the_other_buses_attached_dbc(
+    sample: Sample, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--dbc valves=X replaced every attached DBC: the sensors' frames were silently not
+    decoded (half the lines) and 'decode errors: 0' still printed."""
+
+    def decoded(*extra: str) -> list[str]:
+        out = tmp_path / "d.jsonl"
+        assert main(["log", "decode", str(sample.path), "--out", str(out), *extra]) == 0
+        capsys.readouterr()
+        return out.read_text().splitlines()
+
+    default = decoded()
+    assert decoded("--dbc", f"valves={VALVES_DBC}") == default
+    only_valves = decoded("--dbc", str(VALVES_DBC))  # no BUS=: this DBC for every bus
+    assert len(only_valves) < len(default)
+    assert main(["log", "decode", str(sample.path), "--dbc", f"nosuch={VALVES_DBC}"]) == 1
+    assert "the log has no bus 'nosuch'" in capsys.readouterr().err
+    csv = ["log", "export", "--csv", str(tmp_path / "c"), "--dbc", f"valves={VALVES_DBC}"]
+    assert main([*csv, str(sample.path)]) == 1
+    assert "--dbc: export --csv writes the decoded topics" in capsys.readouterr().err
