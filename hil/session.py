@@ -163,8 +163,17 @@ def open_log(
     path = folder / f"{node_name}.mcap"
     keep_previous(path)  # the last run's log is kept, renamed with its time
     writer = LogWriter(path, process=True, pumped=pumped)  # serialised off the loop's GIL
+    opened_ns = time.time_ns()  # a wall-clock anchor (the records' t_ns start at the loop's 0)
     writer.add_metadata(
-        "run", {"node": node_name, "version": __version__, "command": " ".join(sys.argv), **meta}
+        "run",
+        {
+            "node": node_name,
+            "version": __version__,
+            "command": " ".join(sys.argv),
+            "opened_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(opened_ns / 1e9)),
+            "opened_unix_ns": str(opened_ns),
+            **meta,
+        },
     )
     writer.add_metadata("config", {"node_config": json.dumps(asdict(cfg))})
     for role in ROLES:

@@ -391,3 +391,17 @@ def test_hil_run_twice_into_one_folder_loses_nothing(tmp_path: Path) -> None:
     assert len([n for n in names if n.startswith("controller.")]) == 2
     assert len([n for n in names if n.startswith("emulator.")]) == 2
     assert len([n for n in names if n.startswith("summary.")]) == 2
+
+
+def test_a_nodes_log_has_a_wall_clock_anchor(tmp_path: Path) -> None:
+    import time as _time
+
+    from hil.cli.main import main
+    from hil.logs.reader import open_log
+
+    before = _time.time_ns()
+    assert main(["run", "--duration", "0.05", "--bus", "virtual", "--out", str(tmp_path)]) == 0
+    with open_log(tmp_path / "controller.mcap") as log:
+        run = log.metadata()["run"]
+    assert before <= int(run["opened_unix_ns"]) <= _time.time_ns()
+    assert run["opened_utc"].endswith("Z") and run["node"] == "controller"
