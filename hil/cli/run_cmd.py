@@ -256,16 +256,20 @@ def render(s: dict[str, Any], out: Path) -> str:
             f"{cyc.get('p99_us', 0):.0f}/{cyc.get('max_us', 0):.0f} us; lateness "
             f"p99/max {late.get('p99_us', 0):.0f}/{late.get('max_us', 0):.0f} us"
         )
-    else:
+    elif loop.get("mode") == "lockstep":
         lines.append(
             f"controller loop: lockstep, {loop.get('steps', 0)} steps, peer timeouts "
             f"{loop.get('peer_timeouts', 0)}"
         )
+    else:  # the controller gave no summary (it failed)
+        lines.append("controller loop: no figures (the controller gave no summary)")
     if s.get("realtime"):
         done = "; ".join(f"{r['setting']}: {r['detail']}" for r in s["realtime"])
         lines.append(f"real-time settings: {done}")
-    logs = "" if s.get("logged") is False else f", {out}/controller.mcap, {out}/emulator.mcap"
-    lines.append(f"files: {out}/summary.json{logs}")
+    files = [Path(out) / "summary.json"]
+    if s.get("logged") is not False:  # the logs that exist (a failed run may have none)
+        files += [p for n in ("controller", "emulator") if (p := Path(out) / f"{n}.mcap").exists()]
+    lines.append("files: " + ", ".join(str(f) for f in files))
     return "\n".join(lines)
 
 
@@ -273,7 +277,12 @@ def _orientation_lines(ctl: dict[str, Any], emu: dict[str, Any]) -> list[str]:
     """Orientation tracking (FK of the measured legs) and internal force, when present."""
     lines: list[str] = []
     o = ctl.get("orientation")
-    if o:
+    if o and not o.get("samples"):  # a run shorter than the settling time
+        lines.append(
+            f"orientation error: no samples (the run is shorter than its {o.get('settle_s', 0):g} "
+            "s settling time)"
+        )
+    elif o:
         mx, rms = o.get("max_abs_error_deg", []), o.get("rms_error_deg", [])
         lines.append(
             f"orientation error [deg] after {o.get('settle_s', 0):g} s (FK of measured legs, "

@@ -253,3 +253,24 @@ def test_a_log_that_fails_to_close_keeps_the_other_log_and_the_summary(
     with open_log(tmp_path / "controller.mcap") as log:
         states = list(log.messages(["/controller/state"]))
     assert len(states) > 100
+
+
+def test_the_summary_lists_only_what_exists_and_says_when_a_figure_has_no_samples() -> None:
+    from hil.cli.run_cmd import render
+
+    s = {
+        "ok": False,
+        "reason": "controller failed (exit status 1)",
+        "embedded": False,
+        "wall_s": 1.0,
+        "logged": True,
+        "mode": "realtime",
+        "rate_hz": 500.0,
+        "duration_s": 2.0,
+        "controller": {"orientation": {"samples": 0, "settle_s": 10.0}},
+        "emulator": {},
+    }
+    text = render(s, Path("/nonexistent-run"))
+    assert "files: /nonexistent-run/summary.json" in text and ".mcap" not in text
+    assert "no figures (the controller gave no summary)" in text
+    assert "orientation error: no samples" in text
