@@ -463,7 +463,13 @@ class LogWriter(can.Listener):
             while queue:
                 batch = [queue.popleft() for _ in range(min(len(queue), _PUMP_BATCH))]
                 unsent = len(batch)
-                data = proc.pack(batch)
+                try:
+                    data = proc.pack(batch)
+                except BaseException as stop:
+                    if not isinstance(stop, Exception):  # Ctrl-C while packing: put it back
+                        queue.extendleft(reversed(batch))
+                        unsent = 0
+                    raise
                 if block:
                     self._pending, self._pending_n = data, len(batch)
                     self._write_pending(proc)

@@ -313,3 +313,29 @@ def test_sync_with_a_stalled_child_keeps_to_its_timeout_and_loses_nothing(tmp_pa
     assert w.dropped == 0
     events = [r["message"] for t, _, r in _rows(path) if t == EVENTS_TOPIC]
     assert len(events) == 30_000
+
+
+def test_an_interrupt_while_a_batch_is_packed_loses_nothing(tmp_path: Path) -> None:
+    """Ctrl-C landing in pump(block=True) while it pickled a batch dropped the whole batch
+    (up to 2048 items), and the writer's stats still said 0 dropped (review)."""
+    import can
+
+    path = tmp_path / "interrupted.mcap"
+    w = LogWriter(path, process=True, pumped=True)
+    for i in range(100):
+        w.frame("valves", can.Message(arbitration_id=0x101, data=bytes([i])), i * 1_000_000, True)
+    proc = w._proc
+    assert proc is not None
+    real = proc.pack
+
+    def interrupted(batch: object) -> bytes:
+        proc.pack = real  # type: ignore[method-assign]
+        raise KeyboardInterrupt
+
+    proc.pack = interrupted  # type: ignore[method-assign,assignment]
+    with pytest.raises(KeyboardInterrupt):
+        w.pump(block=True)
+    w.close()
+    with LogFile(path) as log:
+        frames = [m.data[0] for _bus, m in log.frames()]
+    assert frames == list(range(100))
