@@ -25,11 +25,21 @@ def add_node_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--mode",
         choices=("realtime", "lockstep"),
-        help="timing mode: real time on the monotonic clock, or lockstep on frames",
+        help="timing mode: real time on the monotonic clock, or lockstep on frames (default: "
+        "the config's, realtime; `hil run` on the in-process bus: lockstep)",
     )
-    p.add_argument("--rate", type=float, metavar="HZ", help="control loop rate, Hz")
-    p.add_argument("--duration", type=float, metavar="S", help="scenario length, s")
-    p.add_argument("--scenario", metavar="NAME|TOML", help="'paper', 'tilt' or a scenario file")
+    p.add_argument("--rate", type=float, metavar="HZ", help="control loop rate, Hz (default: 500)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="scenario length, s (default: the scenario's own; 40 for the built-ins)",
+    )
+    p.add_argument(
+        "--scenario",
+        metavar="NAME|TOML",
+        help="'paper', 'tilt' or a scenario file (default: paper)",
+    )
     p.add_argument("--rig", metavar="TOML", help="rig parameters overlaid on the shipped ones")
     p.add_argument(
         "--plant",
@@ -42,15 +52,23 @@ def add_node_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--bus",
         metavar="CH[,CH]",
-        help="channels for the valves and sensors buses: 'virtual', or SocketCAN "
-        "names like vcan0,vcan1 (one name N<k> means N<k>,N<k+1>)",
+        help="channels for the valves and sensors buses: 'virtual' (in-process), or names "
+        "like vcan0,vcan1 (one name N<k> means N<k>,N<k+1>); only the channels change, the "
+        "config's bit rates and CAN FD stay (default: the config's; `hil run`: vcan0 where "
+        "the host has vcan0/vcan1, else virtual)",
     )
     p.add_argument(
         "--interface",
         metavar="NAME",
-        help="python-can interface for --bus (default: socketcan, or virtual)",
+        help="python-can interface of the --bus channels (default: the config's, socketcan "
+        "when that is the in-process bus)",
     )
-    p.add_argument("--out", metavar="DIR", help="folder for the MCAP log and summary.json")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="folder for the MCAP logs and summaries (default: the config's log.dir, logs); "
+        "files of an earlier run there are kept, renamed with their time",
+    )
     p.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
 
 

@@ -63,6 +63,12 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         "(valves safe, logs closed) and fails",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument(
+        "--require-safe",
+        action="store_true",
+        help="exit 2 unless the controller ended SAFE after RUNNING (a latched fault, or a "
+        "run that never started, is then a failure; for CI and integration tests)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -200,6 +206,15 @@ def _run(args: argparse.Namespace) -> int:
         return 128 + signum
     if not ok:
         raise NodeError(f"run failed: {reason}")
+    ctl = result.get("controller", {})
+    if args.require_safe and (ctl.get("mode") != "SAFE" or not ctl.get("started", False)):
+        why = ctl.get("fault_detail") or ("never RUNNING" if not ctl.get("started") else "")
+        print(
+            f"error: --require-safe: the controller ended {ctl.get('mode', '?')}"
+            + (f" ({why})" if why else ""),
+            file=sys.stderr,
+        )
+        return 2
     return 0
 
 

@@ -274,3 +274,14 @@ def test_the_summary_lists_only_what_exists_and_says_when_a_figure_has_no_sample
     assert "files: /nonexistent-run/summary.json" in text and ".mcap" not in text
     assert "no figures (the controller gave no summary)" in text
     assert "orientation error: no samples" in text
+
+
+def test_require_safe_fails_a_run_that_ends_in_a_fault(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["run", "--duration", "0.3", "--bus", "virtual", "--no-log", "--out", str(tmp_path)]
+    assert main([*args, "--require-safe"]) == 0
+    assert main([*args, "--fault", "crc:PRES_3@0.1-0.12"]) == 0  # the run itself worked
+    assert main([*args, "--fault", "crc:PRES_3@0.1-0.12", "--require-safe"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: --require-safe: the controller ended FAULT (PRES_3: CRC")
