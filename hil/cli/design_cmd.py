@@ -25,9 +25,20 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         description="The paper's continuous design (Steps 1-7, Q = diag(20, 0, 10, 10, 40), "
         "R = 1) and the sampled designs for a controller rate and transport delay.",
     )
-    p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="controller rate, Hz")
     p.add_argument(
-        "--delay", type=int, default=1, metavar="N", help="transport delay, controller samples"
+        "--rate",
+        type=float,
+        default=1000.0,
+        metavar="HZ",
+        help="controller rate, Hz (default %(default)g: the paper's; the controller node "
+        "runs at 500 by default, give --rate 500 for its gains)",
+    )
+    p.add_argument(
+        "--delay",
+        type=int,
+        default=1,
+        metavar="N",
+        help="transport delay, controller samples, 0..10 (default %(default)s)",
     )
     p.add_argument(
         "--spool",

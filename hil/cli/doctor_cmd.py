@@ -40,8 +40,8 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.listen is not None and not args.listen > 0:
-        raise ConfigError(f"--listen: must be > 0 s, got {args.listen:g}")
+    if args.listen is not None and not 0 < args.listen <= 3600:
+        raise ConfigError(f"--listen: must be > 0 and <= 3600 s, got {args.listen:g}")
     if not args.min_free >= 0:
         raise ConfigError(f"--min-free: must be >= 0 MB, got {args.min_free:g}")
     report = run_doctor(

@@ -20,7 +20,15 @@ def files(tmp_path: Path) -> dict[str, str]:
     delay.write_text("delay_compensation = 100000\n")
     long_run = tmp_path / "long.toml"
     long_run.write_text('duration = "1e300 s"\n')
-    return {"binary": str(binary), "utf16": str(utf16), "delay": str(delay), "long": str(long_run)}
+    plain = tmp_path / "plain.toml"
+    plain.write_text("")
+    return {
+        "binary": str(binary),
+        "utf16": str(utf16),
+        "delay": str(delay),
+        "long": str(long_run),
+        "plain": str(plain),
+    }
 
 
 CASES = [
@@ -34,6 +42,7 @@ CASES = [
     (["simulate", "--duration", "1e7"], "--duration: must be > 0 and <= 86400 s"),
     (["run", "--duration", "1e300", "--bus", "virtual"], "--duration: must be a time > 0"),
     (["run", "--scenario", "{long}", "--bus", "virtual"], "long.toml.duration: must be a time"),
+    (["doctor", "--config", "{plain}", "--listen", "inf"], "--listen: must be > 0 and <= 3600"),
 ]
 
 
