@@ -33,6 +33,13 @@ NATIVE_MODULES: Final = (
 )
 """The modules `setup.py` compiles (stdlib imports only: mypyc type-checks what they import)."""
 PURE_ENV: Final = "HIL_PURE_PYTHON"
+
+
+def pure_requested() -> bool:
+    """``HIL_PURE_PYTHON`` set to 1, true, yes or on (any case): run the kernels' ``.py``."""
+    return os.environ.get(PURE_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+
+
 """``HIL_PURE_PYTHON=1`` runs the ``.py`` of every kernel even where a compiled one exists."""
 DIGEST_SUFFIX: Final = ".native-sha256"
 """``<module>.native-sha256`` next to the compiled module: sha256 of the ``.py`` it came from."""
@@ -100,7 +107,7 @@ def use_checked(package: str, leaf: str) -> KernelStatus:
     if name in sys.modules:
         return next(s for s in status() if s.module == name)
     origin = _found(name)
-    st = choose(origin, os.environ.get(PURE_ENV, "") == "1")
+    st = choose(origin, pure_requested())
     st = KernelStatus(name, st.compiled, st.reason)
     if origin.suffix == ".py":
         return st
@@ -133,14 +140,12 @@ def _load_source(name: str, source: Path) -> None:
 def status() -> list[KernelStatus]:
     """Which form of each of `NATIVE_MODULES` runs in this process (importing them)."""
     out = []
+    pure = pure_requested()
     for name in NATIVE_MODULES:
         module = importlib.import_module(name)
         origin = Path(getattr(module, "__file__", "") or "")
         compiled = origin.suffix != ".py"
-        if compiled:
-            reason = "compiled (mypyc)"
-        else:
-            reason = choose(_found(name), os.environ.get(PURE_ENV, "") == "1").reason
+        reason = "compiled (mypyc)" if compiled else choose(_found(name), pure).reason
         out.append(KernelStatus(name, compiled, reason))
     return out
 

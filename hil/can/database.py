@@ -94,7 +94,11 @@ class FrameSpec:
 
 
 def _one_line(err: BaseException) -> str:
-    return " ".join(str(err).split()) or type(err).__name__
+    """The error on one line: whitespace runs as one space, other non-printable characters
+    escaped (a binary file's bytes in cantools' excerpt), at most 300 characters."""
+    text = " ".join(str(err).split()) or type(err).__name__
+    text = "".join(c if c.isprintable() else f"\\x{ord(c):02x}" for c in text)
+    return text if len(text) <= 300 else text[:297] + "..."
 
 
 @contextlib.contextmanager

@@ -15,9 +15,11 @@ Setup calls (`LogWriter.register_json_topic`, `LogWriter.add_dbc`, `LogWriter.ad
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -481,7 +483,7 @@ class LogWriter(can.Listener):
                     break  # one batch per real-time call
                 unsent = 0
         except Exception as err:  # the child died or the pipe broke: those items are lost
-            self._failed = err
+            self._fail(err)
             self._pending = b""
             self.dropped += unsent
 
@@ -562,6 +564,20 @@ class LogWriter(can.Listener):
             "max_queue": str(self._max_queue),
         }
 
+    def _fail(self, err: BaseException) -> None:
+        """Record the writer's failure and say it at once on stderr, one line: the run goes
+        on (the loop must not stop for its log) but unlogged, and `close` raises it at the end.
+        """
+        if self._failed is None and not self._closed:
+            with contextlib.suppress(Exception):  # a closed stderr: close() still reports it
+                print(
+                    f"warning: log {self.path or ''}: writing failed ({type(err).__name__}: "
+                    f"{' '.join(str(err).split())}); the run goes on without this log",
+                    file=sys.stderr,
+                    flush=True,
+                )
+        self._failed = err
+
     def _forward(self, proc: WriterProcess) -> None:
         """Writer-process mode: pickle what the loop queued and pipe it to the child."""
         main = threading.main_thread()
@@ -590,7 +606,7 @@ class LogWriter(can.Listener):
             del stats["written"], stats["errors"]  # the child counts those
             self._result = proc.finish(stats)
         except BaseException as err:  # the loop must never die silently
-            self._failed = err
+            self._fail(err)
             self._result = proc.wait()
         finally:
             self._closed = True

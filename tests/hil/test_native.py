@@ -191,3 +191,15 @@ def test_the_kernels_tests_pass_with_the_other_form() -> None:
         check=True,
     )
     assert " compiled" not in probe.stdout, probe.stdout
+
+
+@pytest.mark.parametrize(
+    ("value", "pure"), [("1", True), ("true", True), ("Yes", True), ("0", False), ("", False)]
+)
+def test_pure_python_switch_takes_the_usual_spellings(
+    monkeypatch: pytest.MonkeyPatch, value: str, pure: bool
+) -> None:
+    from hil.native import PURE_ENV, pure_requested
+
+    monkeypatch.setenv(PURE_ENV, value)
+    assert pure_requested() is pure

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 import dbc
@@ -198,3 +200,17 @@ def test_choice_value(valves_db):
         choice_value(valves_db, "VALVE_CMD_2", "Mode", "FAST")
     with pytest.raises(DbcError, match=r"no signal VALVE_CMD_2\.Nope"):
         choice_value(valves_db, "VALVE_CMD_2", "Nope", "X")
+
+
+def test_a_binary_dbc_error_is_one_short_printable_line(tmp_path: Path) -> None:
+    import random
+
+    from hil.can.database import load_dbc
+
+    p = tmp_path / "rand.dbc"
+    p.write_bytes(bytes(random.Random(1).randrange(256) for _ in range(3000)))
+    with pytest.raises(DbcError) as err:
+        load_dbc(p)
+    text = str(err.value)
+    assert "\n" not in text and len(text) < 400 + len(str(p))
+    assert all(c.isprintable() for c in text)

@@ -73,7 +73,9 @@ def test_needs_a_path() -> None:
         LogWriter(io.BytesIO(), process=True)
 
 
-def test_dead_child_is_a_one_line_error_at_close(tmp_path: Path) -> None:
+def test_dead_child_is_a_one_line_error_at_close(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     w = LogWriter(tmp_path / "dead.mcap", process=True)
     w.log_frame("valves", 1, 0x10, b"\x01")
     os.kill(w._proc._proc.pid, signal.SIGKILL)  # type: ignore[union-attr]
@@ -81,6 +83,10 @@ def test_dead_child_is_a_one_line_error_at_close(tmp_path: Path) -> None:
     while w.dropped == 0 and time.monotonic() < deadline:  # noticed at the next batch
         w.log_frame("valves", 2, 0x10, b"\x02")
         time.sleep(0.01)
+    # said at once (the run went on unlogged and silent until its end), one line
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("warning: log ") and "dead.mcap" in err[0]
+    assert "the run goes on without this log" in err[0]
     with pytest.raises(LogFileError, match=r"writing log .*dead\.mcap failed: .*status -9"):
         w.close()
     assert w.dropped > 0  # what came after is counted as dropped, not silently lost
