@@ -195,6 +195,17 @@ CONTROLLER_STATE_SCHEMA: Final[dict[str, Any]] = {
         "v": _per_leg(_num("linear-loop input v of eq. (12)", "m/s^3"), "v"),
         "u": _per_leg(_num("spool displacement command u = x_v", "m"), "u"),
         "mode": {"type": "string", "description": "controller mode (e.g. idle, run, fault)"},
+        "tau": _num("scenario time since RUNNING began", "s"),
+        "rpy_ref_deg": {
+            "type": "array",
+            "items": {"type": "number"},
+            "description": "task-space scenarios: reference roll, pitch, yaw [deg]",
+        },
+        "rpy_deg": {
+            "type": "array",
+            "items": {"type": "number"},
+            "description": "task-space scenarios: roll, pitch, yaw from the measured legs [deg]",
+        },
         "lag_ns": {
             "type": "integer",
             "description": "lateness of this period on the loop timer's schedule [ns]",
@@ -261,6 +272,23 @@ EMULATOR_TRUTH_SCHEMA: Final[dict[str, Any]] = {
         "p2": _per_leg(_num("chamber-2 pressure x4", "Pa"), "p2"),
         "xv": _per_leg(_num("spool displacement", "m"), "xv"),
         "F_L": _per_leg(_num("load force", "N"), "F_L"),
+        "spool_target": _per_leg(_num("the valve driver's spool target", "m"), "spool_target"),
+        "valve_state": _per_leg(
+            {"type": "string", "description": "valve driver state (INIT, DISABLED, ...)"},
+            "valve_state",
+        ),
+        "rpy_deg": {
+            "type": "array",
+            "items": {"type": "number"},
+            "description": "coupled platform: roll, pitch, yaw [deg]",
+        },
+        "omega": {
+            "type": "array",
+            "items": {"type": "number"},
+            "description": "coupled platform: angular velocity [rad/s]",
+        },
+        "leg_force": _per_leg(_num("coupled platform: leg force", "N"), "leg_force"),
+        "internal_force": _num("coupled platform: internal (force-fighting) force n . F", "N"),
     },
     "required": ["t_ns", "t", "y", "ydot", "p1", "p2", "xv", "F_L"],
 }

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from hil.logs import schemas
 from hil.logs.dbcs import load_dbc
 
@@ -47,3 +49,31 @@ def test_decoded_schema_from_dbc() -> None:
     assert "[MPa]" in p1["description"]
     assert "0x200" in s["description"] and "2 ms" in s["description"]
     assert s["title"] == "hil.decoded.LEG_SENSORS"
+
+
+@pytest.mark.parametrize("scenario", ["paper", "tilt"])
+def test_every_field_the_nodes_write_is_declared_in_its_schema(scenario: str) -> None:
+    """Tools that build their field lists from the schema (Foxglove) did not offer tau, the
+    rpy angles, the drivers' targets and states, the platform's forces (review)."""
+    from hil.config import load_rig
+    from hil.logs.schemas import (
+        CONTROLLER_STATE_SCHEMA,
+        CONTROLLER_STATE_TOPIC,
+        EMULATOR_TRUTH_SCHEMA,
+    )
+    from hil.nodeconfig import NodeConfig, with_changes
+    from hil.runtime.recorder import MemoryRecorder
+    from hil.scenario import load_scenario
+    from hil.session import run_embedded
+
+    rig = load_rig()
+    cfg = with_changes(NodeConfig(), loop={"mode": "lockstep"})
+    recs = {"controller": MemoryRecorder(), "emulator": MemoryRecorder()}
+    run_embedded(cfg, rig, load_scenario(scenario, rig.n_legs, 0.1), recs)
+    for name, topic, schema in (
+        ("controller", CONTROLLER_STATE_TOPIC, CONTROLLER_STATE_SCHEMA),
+        ("emulator", "/emulator/truth", EMULATOR_TRUTH_SCHEMA),
+    ):
+        written = {k for t, _, r in recs[name].records if t == topic for k in r}
+        assert written, topic
+        assert written - {"t_ns"} <= set(schema["properties"]), (topic, written)
