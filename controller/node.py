@@ -360,9 +360,9 @@ class ControllerNode:
         `OSError`): a latched FAULT BUS_ERROR naming it, and the valves' disable frames tried
         at once; the next cycles keep sending them (a FAULT cycle writes spool 0, disabled).
 
-        The driver may reject the first of them (a frame that failed to go out still took an
-        alive counter value: a COUNTER_SKIPPED there); its command watchdog then nulls the
-        spool, and three good frames later it takes the disable commands.
+        A frame that failed to go out gives its alive counter value back to the packer
+        (`Packer.not_sent`), so the driver sees no counter gap and takes the next disable
+        command at once.
         """
         if not (self.mode is Mode.FAULT and self.fault is Fault.BUS_ERROR):
             self._detail_now = f"{bus} bus: {what} failed ({type(err).__name__}: {err})"
@@ -689,7 +689,11 @@ class ControllerNode:
     # -- write ------------------------------------------------------------------------------
     def _send(self, name: str, values: Mapping[str, float], t_ns: int) -> None:
         msg = self.packer.pack(name, values, t_ns)
-        self.buses["valves"].send(msg)
+        try:
+            self.buses["valves"].send(msg)
+        except BUS_ERRORS:
+            self.packer.not_sent(name)  # its counter value goes with the next frame
+            raise
         self.rec.frame("valves", msg, t_ns, tx=True)
         self.frames_sent += 1
 
@@ -716,12 +720,20 @@ class ControllerNode:
             lim = self.params.u_limit_m
             for name, u in zip(names, self._u, strict=True):
                 msg = pack(name, {"SpoolSetpoint": u / lim * 100.0, "Enable": 1, "Mode": 1}, t_ns)
-                send(msg)
+                try:  # free in Python 3.11 while nothing raises
+                    send(msg)
+                except BUS_ERRORS:
+                    self.packer.not_sent(name)
+                    raise
                 log("valves", msg, t_ns, True)
         else:
             for name in names:
                 msg = pack(name, {"SpoolSetpoint": 0.0, "Enable": 0, "Mode": 0}, t_ns)
-                send(msg)
+                try:
+                    send(msg)
+                except BUS_ERRORS:
+                    self.packer.not_sent(name)
+                    raise
                 log("valves", msg, t_ns, True)
         self.frames_sent += len(names)
 

@@ -89,6 +89,15 @@ class Packer:
         """The alive counter the next `pack` of ``name`` will send."""
         return self._tx[name].counter
 
+    def not_sent(self, name: str) -> None:
+        """The last frame packed for ``name`` did not go out (the bus's ``send`` raised): its
+        alive counter value is used again by the next `pack`, so the receiver sees no gap
+        (a skipped counter would make it reject the next frame, a disable command included).
+        """
+        tx = self._tx[name]
+        if tx.crc is not None:
+            tx.counter = (tx.counter - 1) % COUNTER_MODULO
+
     def encode(self, name: str, values: Mapping[str, float]) -> bytearray:
         """Payload of message ``name`` (counter advanced, CRC applied), without a frame.
 

@@ -465,6 +465,8 @@ def test_a_failing_bus_latches_bus_error_and_the_valves_are_disabled(bus: str, w
     assert sum("BUS_ERROR" in e[3] for e in rec.events) == 1  # one event, not one per cycle
     # the emulated drivers end disabled (their watchdog, or the disable commands)
     assert all(d.state.name != "ENABLED" for d in emu.drivers)
+    # a frame that did not go out gave its counter value back: the drivers saw no gap
+    assert "COUNTER_SKIPPED" not in emu.counters.rejected_by_reason
 
 
 def test_after_a_reset_the_scenario_starts_over() -> None:

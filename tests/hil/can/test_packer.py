@@ -158,3 +158,22 @@ def test_a_value_whose_raw_does_not_fit_its_bits_is_refused() -> None:
     with pytest.raises(EncodeError, match="signal A = -3 encodes to raw 16, which its 5 bits"):
         p.pack("ONE", {"A": -3, "B": 0}, 0)
     assert p.pack("ONE", {"A": 1.25, "B": 0}, 0).data == bytearray([0xF8])
+
+
+def test_a_frame_not_sent_gives_its_counter_back() -> None:
+    from hil.can.database import load_bus
+    from hil.can.packer import Packer
+
+    p = Packer(load_bus("valves"))
+    values = {"SpoolSetpoint": 0.0, "Enable": 0, "Mode": 0}
+    p.pack("VALVE_CMD_1", values, 0)
+    before = p.counter("VALVE_CMD_1")
+    p.pack("VALVE_CMD_1", values, 1)
+    p.not_sent("VALVE_CMD_1")
+    assert p.counter("VALVE_CMD_1") == before
+    for _ in range(20):  # and around the wrap
+        p.pack("VALVE_CMD_1", values, 2)
+        c = p.counter("VALVE_CMD_1")
+        p.pack("VALVE_CMD_1", values, 3)
+        p.not_sent("VALVE_CMD_1")
+        assert p.counter("VALVE_CMD_1") == c
