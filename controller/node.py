@@ -265,6 +265,8 @@ class ControllerNode:
         #: The most `overruns_counted` has been (what came closest to the budget).
         self.overruns_counted_max = 0
         self._overruns_logged = 0
+        self._announce = False  # a transition outside `cycle` (a bus error) to announce
+        self._bus_error_noted = False  # a bus error was said while this FAULT is latched
         self._last_step: int | None = None  # the last cycle's step and time (`safe_stop`)
         self._last_t_ns = 0
 
@@ -364,10 +366,15 @@ class ControllerNode:
         (`Packer.not_sent`), so the driver sees no counter gap and takes the next disable
         command at once.
         """
-        if not (self.mode is Mode.FAULT and self.fault is Fault.BUS_ERROR):
-            self._detail_now = f"{bus} bus: {what} failed ({type(err).__name__}: {err})"
+        text = f"{bus} bus: {what} failed ({type(err).__name__}: {err})"
+        if self.mode is not Mode.FAULT:
+            self._detail_now = text
             self._on_transition(t_ns, Mode.FAULT, Fault.BUS_ERROR)
             self.mode, self.fault = Mode.FAULT, Fault.BUS_ERROR
+            self._announce = True  # the FAULT heartbeat in the next write, not at its period
+        elif not self._bus_error_noted:  # another fault is latched: it keeps its cause
+            self.rec.event(t_ns, "ERROR", "bus", text)
+        self._bus_error_noted = True
         self._u = [0.0] * self.n
         self._u_sent = [0.0] * self.n
         if self.listen_only or what != "send":
@@ -389,11 +396,17 @@ class ControllerNode:
         if self.listen_only or not outputs_enabled(self.mode) or self._last_step is None:
             return False
         step, t_ns = self._last_step + 1, self._last_t_ns + self.period_ns
-        was = self.mode
+        was, was_fault = self.mode, self.fault
         self.mode, self.fault = Mode.SAFE, Fault.NONE
         self._u = [0.0] * self.n
         self._u_sent = [0.0] * self.n
-        self._write(step, t_ns, announce=True)  # the frames first: logging may fail
+        try:
+            self._write(step, t_ns, announce=True)  # the frames first: logging may fail
+        except BUS_ERRORS as err:  # not SAFE then: a latched BUS_ERROR, the frames retried
+            self.mode, self.fault = was, was_fault
+            self._last_step, self._last_t_ns = step, t_ns
+            self.on_bus_error("valves", "send", err, t_ns)
+            return False
         self._last_step, self._last_t_ns = step, t_ns
         self.rec.event(t_ns, "WARNING", "state", "stopped: valves to the safe state")
         self.mode, self._detail_now = was, ""  # the transition's text names the state left
@@ -445,8 +458,9 @@ class ControllerNode:
         if self.mode is Mode.SAFE or (self.mode is Mode.FAULT and inputs.finished):
             self.safe_cycles += 1
         if not self.listen_only:
+            announce, self._announce = mode_changed or self._announce, False
             try:
-                self._write(step, t_ns, announce=mode_changed)
+                self._write(step, t_ns, announce=announce)
             except BUS_ERRORS as err:  # TX queue full (ENOBUFS), bus-off, interface down
                 self.on_bus_error("valves", "send", err, t_ns)
 
@@ -609,6 +623,7 @@ class ControllerNode:
             self.t_run_ns = t_ns
             self.runs += 1
         elif self.mode is Mode.FAULT and mode is Mode.WAIT_SENSORS:  # reset: start over
+            self._bus_error_noted = False
             # from tau = 0 once RUNNING again (not from the time the fault left it at, which
             # put a step of the whole reference into the law), with the run's time and its
             # start-up allowance counted from the reset

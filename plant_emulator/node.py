@@ -48,8 +48,10 @@ from plant_emulator.valve_driver import (
 )
 
 TRUTH_TOPIC = "/emulator/truth"
-RUNNING = 3  # CTRL_HEARTBEAT State
+WAIT_SENSORS = 1  # CTRL_HEARTBEAT State values
+RUNNING = 3
 SAFE = 4
+FAULT = 5
 VALVE_MODES = tuple(ValveMode)
 """`ValveMode` by value (the parser's range check keeps ``Mode`` within its value table)."""
 VALVE_STATE_NAMES = tuple(s.name for s in ValveState)
@@ -195,6 +197,9 @@ class EmulatorNode:
         self.trips: list[dict[str, Any]] = []
         self.safe_since_step: int | None = None
         self.allowance_steps = round((STARTUP_ALLOWANCE_S + 5.0) / self.period_s)
+        #: The generous end (`finished`), moved on by a reset: the controller then starts its
+        #: scenario over, with its whole duration and start-up allowance from there.
+        self.end_step = self.n_steps + self.allowance_steps
 
     @property
     def targets(self) -> np.ndarray:
@@ -248,6 +253,8 @@ class EmulatorNode:
         state = int(hb["State"])
         if state == SAFE and self.safe_since_step is None:
             self.safe_since_step = self.step_k
+        if state == WAIT_SENSORS and self._hb_state == FAULT:  # a reset: the run starts over
+            self.end_step = max(self.end_step, self.step_k + self.n_steps + self.allowance_steps)
         if state == RUNNING and self._hb_state != RUNNING:
             # the controller's scenario time zero: the cycle that sent this heartbeat (after
             # a reset the controller starts its scenario over, and so does the load)
@@ -276,7 +283,7 @@ class EmulatorNode:
             return True
         if self.safe_since_step is not None and self.step_k >= self.safe_since_step + 10:
             return True
-        return self.step_k >= self.n_steps + self.allowance_steps
+        return self.step_k >= self.end_step
 
     # -- update -----------------------------------------------------------------------------
     def _drive(self, t_ns: int) -> list[float]:

@@ -344,7 +344,11 @@ def test_stopping_a_listen_only_or_faulted_controller_sends_nothing() -> None:
 
 
 def _pair_with_panel(
-    faults: str, steps: int, panel: Any, rec: MemoryRecorder | None = None
+    faults: str,
+    steps: int,
+    panel: Any,
+    rec: MemoryRecorder | None = None,
+    duration_s: float = 30.0,
 ) -> tuple[ControllerNode, list[tuple[float, str, str]]]:
     """The paper pair over the in-process bus, with an operator panel on the valves bus:
     ``panel(k)`` returns the ResetRequest to send before cycle ``k`` (None: no frame)."""
@@ -352,7 +356,7 @@ def _pair_with_panel(
     from plant_emulator.faults import FaultPlan
 
     net = MemoryNetwork()
-    scenario = load_scenario("paper", RIG.n_legs, 30.0)
+    scenario = load_scenario("paper", RIG.n_legs, duration_s)
     emu = EmulatorNode(
         RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse([faults])
     )
@@ -518,3 +522,81 @@ def test_frames_of_ids_the_controller_does_not_consume_are_ignored() -> None:
         close_all(ctl.buses.values())
     assert ctl.frames_received == 1 and ctl.rejected == {"BAD_DLC": 1}
     assert len(rec.frames) == 1
+
+
+def test_after_a_reset_the_emulator_runs_as_long_as_the_controllers_new_run() -> None:
+    """The emulator's end stayed duration + allowance from its own start: after a late
+    reset it stopped in the middle of the controller's second run (review)."""
+    ctl, tr = _pair_with_panel(
+        "estop@0.5-0.7",
+        600,
+        lambda k: (1 if 450 <= k < 500 else 0) if k % 10 == 0 else None,
+        duration_s=1.0,
+    )
+    emu = ctl.emulator  # type: ignore[attr-defined]
+    t_reset = next(t for t, m, _ in tr if m == "WAIT_SENSORS" and t > 0.5)
+    first_end = emu.n_steps + emu.allowance_steps
+    assert emu.end_step > first_end
+    # counted from the reset's heartbeat (read before the emulator's next step)
+    assert emu.end_step == round(t_reset / (PERIOD / 1e9)) + first_end
+
+
+def test_a_stop_whose_frames_cannot_be_sent_is_a_bus_error_not_safe() -> None:
+    """safe_stop with the valves bus failing said SAFE with nothing sent (review)."""
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    rec = MemoryRecorder()
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    flaky = _FailingBus(ctl.buses["valves"], "send")
+    ctl.buses = {**ctl.buses, "valves": flaky}  # type: ignore[dict-item]
+    try:
+        for k in range(60):
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * PERIOD, 0.01)
+                node.cycle(k, k * PERIOD)
+        assert ctl.mode is Mode.RUNNING
+        flaky.failing = True
+        assert ctl.safe_stop() is False
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.BUS_ERROR)
+    assert ctl.summary()["mode"] == "FAULT"
+
+
+def test_a_receive_error_is_announced_in_the_same_cycle_and_keeps_an_earlier_cause() -> None:
+    import can
+
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    rec = MemoryRecorder()
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    try:
+        assert ctl.hb_every == 5
+        for k in range(62):
+            for node in (emu, ctl):
+                exp = node.expected(k)
+                if exp:
+                    wait_for(node, exp, k * PERIOD, 0.01)
+                if node is ctl and k == 61:  # not a heartbeat period (every 5th step)
+                    ctl.on_bus_error("sensors", "recv", can.CanOperationError("down"), k * PERIOD)
+                node.cycle(k, k * PERIOD)
+        ctl.on_bus_error("sensors", "recv", can.CanOperationError("still down"), 62 * PERIOD)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    beats = [v for v in _valve_frames(ctl, rec)[61] if v["name"] == "CTRL_HEARTBEAT"]
+    assert beats and beats[0]["State"] == Mode.FAULT and beats[0]["FaultCode"] == Fault.BUS_ERROR
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.BUS_ERROR)
+    assert sum("BUS_ERROR" in e[3] for e in rec.events) == 1
+
+
+def test_a_bus_error_does_not_replace_a_latched_fault() -> None:
+    import can
+
+    ctl, _ = _pair_with_panel("estop@0.5", 300, lambda k: None, duration_s=1.0)
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.ESTOP)
+    ctl.on_bus_error("sensors", "recv", can.CanOperationError("down"), 300 * PERIOD)
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.ESTOP)
