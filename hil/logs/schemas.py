@@ -91,6 +91,10 @@ def _num(description: str, unit: str) -> dict[str, Any]:
     return {"type": "number", "description": f"{description} [{unit}]", "unit": unit}
 
 
+def _numbers(description: str) -> dict[str, Any]:
+    return {"type": "array", "items": {"type": "number"}, "description": description}
+
+
 def _per_leg(item: dict[str, Any], description: str) -> dict[str, Any]:
     return {"type": "array", "items": item, "description": f"{description}, one entry per leg"}
 
@@ -177,35 +181,19 @@ CONTROLLER_STATE_SCHEMA: Final[dict[str, Any]] = {
         "y": _per_leg(_num("measured rod displacement", "m"), "y"),
         "e": _per_leg(_num("tracking error y_ref - y", "m"), "e"),
         "z": _per_leg(
-            {
-                "type": "array",
-                "items": {"type": "number"},
-                "description": "z = (y [m], dy/dt [m/s], d2y/dt2 [m/s^2]), eq. (12)",
-            },
+            _numbers("z = (y [m], dy/dt [m/s], d2y/dt2 [m/s^2]), eq. (12)"),
             "z",
         ),
         "z_c": _per_leg(
-            {
-                "type": "array",
-                "items": {"type": "number"},
-                "description": "servo-compensator state, eqs. (13)-(14)",
-            },
+            _numbers("servo-compensator state, eqs. (13)-(14)"),
             "z_c",
         ),
         "v": _per_leg(_num("linear-loop input v of eq. (12)", "m/s^3"), "v"),
         "u": _per_leg(_num("spool displacement command u = x_v", "m"), "u"),
         "mode": {"type": "string", "description": "controller mode (e.g. idle, run, fault)"},
         "tau": _num("scenario time since RUNNING began", "s"),
-        "rpy_ref_deg": {
-            "type": "array",
-            "items": {"type": "number"},
-            "description": "task-space scenarios: reference roll, pitch, yaw [deg]",
-        },
-        "rpy_deg": {
-            "type": "array",
-            "items": {"type": "number"},
-            "description": "task-space scenarios: roll, pitch, yaw from the measured legs [deg]",
-        },
+        "rpy_ref_deg": _numbers("task-space scenarios: reference roll, pitch, yaw [deg]"),
+        "rpy_deg": _numbers("task-space scenarios: roll, pitch, yaw from the measured legs [deg]"),
         "lag_ns": {
             "type": "integer",
             "description": "lateness of this period on the loop timer's schedule [ns]",
@@ -277,16 +265,8 @@ EMULATOR_TRUTH_SCHEMA: Final[dict[str, Any]] = {
             {"type": "string", "description": "valve driver state (INIT, DISABLED, ...)"},
             "valve_state",
         ),
-        "rpy_deg": {
-            "type": "array",
-            "items": {"type": "number"},
-            "description": "coupled platform: roll, pitch, yaw [deg]",
-        },
-        "omega": {
-            "type": "array",
-            "items": {"type": "number"},
-            "description": "coupled platform: angular velocity [rad/s]",
-        },
+        "rpy_deg": _numbers("coupled platform: roll, pitch, yaw [deg]"),
+        "omega": _numbers("coupled platform: angular velocity [rad/s]"),
         "leg_force": _per_leg(_num("coupled platform: leg force", "N"), "leg_force"),
         "internal_force": _num("coupled platform: internal (force-fighting) force n . F", "N"),
     },

@@ -30,6 +30,26 @@ RIG = load_rig()
 PERIOD = CFG.loop.period_ns
 
 
+def _pair(duration_s: float = 1.0) -> tuple[EmulatorNode, ControllerNode, MemoryRecorder]:
+    """The paper scenario's emulator and controller on a fresh in-process bus; the
+    controller's recorder."""
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, duration_s)
+    rec = MemoryRecorder()
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    return emu, ctl, rec
+
+
+def _step(k: int, *nodes: ControllerNode | EmulatorNode) -> None:
+    """Lockstep step ``k``: each node takes its peer's frames of the step, then cycles."""
+    for node in nodes:
+        exp = node.expected(k)
+        if exp:
+            wait_for(node, exp, k * PERIOD, 0.01)
+        node.cycle(k, k * PERIOD)
+
+
 def test_tracking_stats_on_floats_match_numpy() -> None:
     rng = np.random.default_rng(2)
     e = rng.normal(0.0, 0.01, (900, 4))
@@ -60,18 +80,10 @@ def test_tracking_stats_without_samples() -> None:
 @pytest.fixture(scope="module")
 def running() -> tuple[ControllerNode, MemoryRecorder]:
     """The paper scenario's pair over the in-process bus, 60 cycles: the controller RUNNING."""
-    net = MemoryNetwork()
-    scenario = load_scenario("paper", RIG.n_legs, 1.0)
-    rec = MemoryRecorder()
-    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
-    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    emu, ctl, rec = _pair()
     try:
         for k in range(60):
-            for node in (emu, ctl):
-                exp = node.expected(k)
-                if exp:
-                    wait_for(node, exp, k * PERIOD, 0.01)
-                node.cycle(k, k * PERIOD)
+            _step(k, emu, ctl)
     finally:
         close_all([*emu.buses.values(), *ctl.buses.values()])
     return ctl, rec
@@ -147,11 +159,7 @@ def _run_with_overruns(limits: dict[str, object], totals: list[int]) -> Controll
         for k in range(60 + len(totals)):
             if k >= 60:
                 ctl.note_overruns(totals[k - 60])
-            for node in (emu, ctl):
-                exp = node.expected(k)
-                if exp:
-                    wait_for(node, exp, k * PERIOD, 0.01)
-                node.cycle(k, k * PERIOD)
+            _step(k, emu, ctl)
             if ctl.mode is Mode.FAULT:
                 break
     finally:
@@ -239,17 +247,12 @@ def test_a_control_law_error_latches_a_fault_with_the_valves_safe() -> None:
         return real(*args)  # type: ignore[arg-type]
 
     ctl.targets.step_rows = failing  # type: ignore[method-assign,assignment]
-    db = ctl.db["valves"]
     modes, fault_k = [], None
     try:
         for k in range(160):
             if k == 100:
                 ctl.reset_requested = True
-            for node in (emu, ctl):
-                exp = node.expected(k)
-                if exp:
-                    wait_for(node, exp, k * PERIOD, 0.01)
-                node.cycle(k, k * PERIOD)
+            _step(k, emu, ctl)
             modes.append(ctl.mode)
             if ctl.mode is Mode.FAULT and fault_k is None:
                 fault_k = k
@@ -259,12 +262,7 @@ def test_a_control_law_error_latches_a_fault_with_the_valves_safe() -> None:
     finally:
         close_all([*emu.buses.values(), *ctl.buses.values()])
     assert fault_k is not None and modes[fault_k + 1 : 100] == [Mode.FAULT] * (99 - fault_k)
-    sent: dict[int, list[dict[str, Any]]] = {}
-    for bus, m, t_ns, tx in rec.frames:
-        if tx and bus == "valves":
-            name = db.get_message_by_frame_id(m.arbitration_id).name
-            values: Any = db.decode_message(m.arbitration_id, bytes(m.data), decode_choices=False)
-            sent.setdefault(t_ns // PERIOD, []).append({"name": name, **values})
+    sent = _valve_frames(ctl, rec)
     at_fault = sent[fault_k]  # the heartbeat first, announcing the fault, then safe commands
     assert at_fault[0]["name"] == "CTRL_HEARTBEAT"
     assert (at_fault[0]["State"], at_fault[0]["FaultCode"]) == (Mode.FAULT, Fault.INTERNAL)
@@ -294,19 +292,11 @@ def test_stopping_a_running_controller_disables_the_valves_on_a_frame() -> None:
     """A loop told to stop (SIGTERM) ends between two cycles with the valves enabled;
     `safe_stop` goes to SAFE and writes one more cycle: the heartbeat announcing SAFE, every
     valve command disabled at spool 0, one period after the last cycle, logged."""
-    net = MemoryNetwork()
-    scenario = load_scenario("paper", RIG.n_legs, 1.0)
-    rec = MemoryRecorder()
-    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
-    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    emu, ctl, rec = _pair()
     try:
         assert ctl.safe_stop() is False  # before the first cycle: nothing to stop
         for k in range(60):
-            for node in (emu, ctl):
-                exp = node.expected(k)
-                if exp:
-                    wait_for(node, exp, k * PERIOD, 0.01)
-                node.cycle(k, k * PERIOD)
+            _step(k, emu, ctl)
         assert ctl.mode is Mode.RUNNING
         assert ctl.safe_stop() is True
         assert (ctl.mode, ctl.fault) == (Mode.SAFE, Fault.NONE)
@@ -369,11 +359,7 @@ def _pair_with_panel(
             request = panel(k)
             if request is not None:
                 tx.send(packer.pack("CTRL_RESET", {"ResetRequest": request}, k * PERIOD))
-            for node in (emu, ctl):
-                exp = node.expected(k)
-                if exp:
-                    wait_for(node, exp, k * PERIOD, 0.01)
-                node.cycle(k, k * PERIOD)
+            _step(k, emu, ctl)
     finally:
         close_all([*emu.buses.values(), *ctl.buses.values(), tx])
     return ctl, ctl.transitions
@@ -441,21 +427,13 @@ def test_a_failing_bus_latches_bus_error_and_the_valves_are_disabled(bus: str, w
     """`send`/`recv` raising (TX queue full, bus-off, interface down) was an exception out of
     the loop (the node died with the valves last enabled); now a latched FAULT BUS_ERROR
     naming it, and once the bus works again the commands are spool 0, disabled."""
-    net = MemoryNetwork()
-    scenario = load_scenario("paper", RIG.n_legs, 1.0)
-    rec = MemoryRecorder()
-    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
-    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    emu, ctl, rec = _pair()
     flaky = _FailingBus(ctl.buses[bus], what)
     ctl.buses = {**ctl.buses, bus: flaky}  # type: ignore[dict-item]
     try:
         for k in range(120):
             flaky.failing = 60 <= k < 63
-            for node in (emu, ctl):
-                exp = node.expected(k)
-                if exp:
-                    wait_for(node, exp, k * PERIOD, 0.01)
-                node.cycle(k, k * PERIOD)
+            _step(k, emu, ctl)
     finally:
         close_all([*emu.buses.values(), *ctl.buses.values()])
     assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.BUS_ERROR)
@@ -543,20 +521,12 @@ def test_after_a_reset_the_emulator_runs_as_long_as_the_controllers_new_run() ->
 
 def test_a_stop_whose_frames_cannot_be_sent_is_a_bus_error_not_safe() -> None:
     """safe_stop with the valves bus failing said SAFE with nothing sent (review)."""
-    net = MemoryNetwork()
-    scenario = load_scenario("paper", RIG.n_legs, 1.0)
-    rec = MemoryRecorder()
-    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
-    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    emu, ctl, _ = _pair()
     flaky = _FailingBus(ctl.buses["valves"], "send")
     ctl.buses = {**ctl.buses, "valves": flaky}  # type: ignore[dict-item]
     try:
         for k in range(60):
-            for node in (emu, ctl):
-                exp = node.expected(k)
-                if exp:
-                    wait_for(node, exp, k * PERIOD, 0.01)
-                node.cycle(k, k * PERIOD)
+            _step(k, emu, ctl)
         assert ctl.mode is Mode.RUNNING
         flaky.failing = True
         assert ctl.safe_stop() is False
@@ -569,11 +539,7 @@ def test_a_stop_whose_frames_cannot_be_sent_is_a_bus_error_not_safe() -> None:
 def test_a_receive_error_is_announced_in_the_same_cycle_and_keeps_an_earlier_cause() -> None:
     import can
 
-    net = MemoryNetwork()
-    scenario = load_scenario("paper", RIG.n_legs, 1.0)
-    rec = MemoryRecorder()
-    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
-    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    emu, ctl, rec = _pair()
     try:
         assert ctl.hb_every == 5
         for k in range(62):
