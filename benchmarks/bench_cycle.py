@@ -39,7 +39,7 @@ from hil.config import load_rig
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all, wait_for
 from hil.scenario import load_scenario
-from hil.session import design, memory_buses, open_log
+from hil.session import close_logs, design, memory_buses, open_log
 from plant_emulator.node import EmulatorNode
 
 
@@ -115,10 +115,10 @@ def main() -> None:
             step += 1
     finally:
         close_all([*emu_buses.values(), *ctl_buses.values()])
-        close = getattr(log, "close", None)
-        if callable(close):
-            close()
+        error = close_logs([log])
         gc.enable()
+    if error is not None:
+        raise error
     rate = cfg.loop.rate
     w, c, r = wall[:step], cpu[:step], running[:step]
     print(

@@ -35,7 +35,7 @@ from hil.runtime.ratekeeper import Ratekeeper
 from hil.runtime.recorder import Recorder
 from hil.runtime.stats import TimingStats
 from hil.scenario import load_scenario
-from hil.session import design, memory_buses, open_log, ready_logs, serve_both
+from hil.session import close_logs, design, memory_buses, open_log, ready_logs, serve_both
 from plant_emulator.node import EmulatorNode
 
 EDGES_US = (0, 50, 100, 200, 500, 1000, 2000, 5000, 10**9)
@@ -116,11 +116,10 @@ def main() -> None:
             rk = _one_loop(emu, ctl, cfg.loop.period_ns)
     finally:
         close_all([*emu_buses.values(), *ctl_buses.values()])
-        for log in logs.values():
-            close = getattr(log, "close", None)
-            if callable(close):
-                close()
+        error = close_logs(logs.values())
         gc.enable()
+    if error is not None:
+        raise error
     print(
         f"bench_jitter: real-time loops at {cfg.loop.rate:g} Hz for {args.duration:g} s, both "
         f"nodes in one process ({'two threads' if args.threads else 'one loop'}), logging "

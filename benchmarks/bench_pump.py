@@ -96,10 +96,9 @@ def _one(variant: str, duration: float) -> float:
         session.run_embedded(cfg, rig, scenario, logs)
         return time.perf_counter() - t0
     finally:
-        for log in logs.values():
-            close = getattr(log, "close", None)
-            if callable(close):
-                close()
+        error = session.close_logs(logs.values())
+        if error is not None:  # every log closed first (`close_logs`), then its failure
+            raise error
 
 
 def main() -> None:

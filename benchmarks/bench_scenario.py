@@ -29,7 +29,7 @@ from hil.config import load_rig
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.recorder import Recorder
 from hil.scenario import load_scenario
-from hil.session import open_log, run_embedded
+from hil.session import close_logs, open_log, run_embedded
 
 
 def _thread_writers() -> None:
@@ -85,10 +85,9 @@ def main() -> None:
         result = run_embedded(cfg, rig, scenario, logs)
         t_loop = time.perf_counter() - t0
     finally:
-        for log in logs.values():
-            close = getattr(log, "close", None)
-            if callable(close):
-                close()
+        error = close_logs(logs.values())
+    if error is not None:
+        raise error
     wall = time.perf_counter() - t0
     ctl = result["controller"]
     steps = ctl["loop"]["steps"]
