@@ -1,19 +1,25 @@
-"""``hil log export``: JSON topics as CSV files, raw frames in ``candump -L`` format.
+"""``hil log export``: JSON topics as CSV files, raw frames as ``candump -L``, ASC or BLF.
 
 CSV: one file per topic (``/decoded/VALVE_CMD_1`` -> ``decoded_VALVE_CMD_1.csv``,
 ``/controller/state`` -> ``controller_state.csv``), first column ``t_ns``, nested arrays
 flattened with 0-based indices (``y_ref[0]`` is leg 1, ``z[0][2]`` its d2y/dt2). Raw-frame
 topics are not exported as CSV (use ``--candump``). If the log has raw frames and DBCs but no
 decoded topic, the decoded CSVs are made by decoding the frames again.
+
+ASC and BLF (Vector CANalyzer/CANoe) are written by python-can's own `can.ASCWriter` and
+`can.BLFWriter`, which know a frame's bus only as an integer channel: each bus gets its own
+(`channel_map`), numbered 1, 2, ... in the order of the run's bus table unless given.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import re
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Final
+from typing import IO, Any, Final, Literal
 
 import can
 
@@ -154,3 +160,189 @@ def export_candump(
         if isinstance(out, str | Path):
             dst.close()
     return n
+
+
+# ---------------------------------------------------------------- ASC / BLF
+#: Highest channel number ``--channel`` accepts (CANalyzer/CANoe count channels from 1).
+MAX_CHANNEL: Final = 255
+#: The marker each ASC/BLF file starts with, at log time 0, so that the file's times are the
+#: log's (python-can's writers otherwise count from the first frame, BLF in whole ms).
+TIME_ORIGIN_EVENT: Final = "hil log export: t = 0 s is the log's time origin"
+
+VectorFormat = Literal["asc", "blf"]
+
+
+def bus_order(log: LogFile) -> list[str]:
+    """The log's buses in a stable order: the run's bus table first, then the others sorted.
+
+    The bus table is the ``buses`` mapping of the node configuration in the ``config``
+    metadata record (``node_config``, JSON) that `hil run` and the nodes write; a log without
+    it (e.g. from ``python -m can.logger``) gives the buses with frames, sorted by name. Buses
+    of the table without frames keep their place, so a bus has the same number in the
+    controller's and the emulator's log of one run.
+    """
+    with_frames = sorted(b for t in log.frame_topics() if (b := frame_topic_bus(t)) is not None)
+    table: list[str] = []
+    try:
+        buses = json.loads(log.metadata().get("config", {}).get("node_config", "{}"))["buses"]
+        if isinstance(buses, dict):
+            table = [str(b) for b in buses]
+    except (ValueError, KeyError, TypeError):
+        table = []
+    return [*table, *(b for b in with_frames if b not in table)]
+
+
+def parse_channel_args(specs: Iterable[str]) -> dict[str, int]:
+    """``--channel BUS=N`` arguments as ``{bus: N}``.
+
+    Raises
+    ------
+    LogFileError
+        Not ``BUS=N``, ``N`` not an integer 1..`MAX_CHANNEL`, a bus given twice or two buses
+        given the same channel.
+    """
+    out: dict[str, int] = {}
+    for spec in specs:
+        bus, sep, number = spec.partition("=")
+        if not sep or not bus or not number:
+            raise LogFileError(f"--channel {spec}: expected BUS=N, e.g. valves=1")
+        try:
+            n = int(number)
+        except ValueError:
+            n = 0
+        if not 1 <= n <= MAX_CHANNEL:
+            raise LogFileError(f"--channel {spec}: N must be an integer 1..{MAX_CHANNEL}")
+        if bus in out:
+            raise LogFileError(f"--channel {spec}: bus {bus} given twice")
+        other = next((b for b, c in out.items() if c == n), None)
+        if other is not None:
+            raise LogFileError(f"--channel {spec}: channel {n} is already bus {other}'s")
+        out[bus] = n
+    return out
+
+
+def channel_map(buses: Sequence[str], given: Mapping[str, int] | None = None) -> dict[str, int]:
+    """One channel number (1..`MAX_CHANNEL`) per bus.
+
+    Parameters
+    ----------
+    buses : sequence of str
+        Every bus, in the order of the default numbering (`bus_order`).
+    given : mapping of str to int, optional
+        Fixed numbers (`parse_channel_args`); the other buses get 1, 2, ... in order,
+        skipping the numbers given.
+
+    Raises
+    ------
+    LogFileError
+        A given bus is not in ``buses``, or more buses than channels.
+    """
+    given = dict(given or {})
+    unknown = [b for b in given if b not in buses]
+    if unknown:
+        raise LogFileError(
+            f"--channel: no bus {', '.join(unknown)} in the log (buses: {', '.join(buses)})"
+        )
+    free = (n for n in range(1, MAX_CHANNEL + 1) if n not in given.values())
+    out: dict[str, int] = {}
+    for bus in buses:
+        n = given.get(bus)
+        if n is None:
+            n = next(free, None)
+            if n is None:
+                raise LogFileError(f"more than {MAX_CHANNEL} buses: no channel left for {bus}")
+        out[bus] = n
+    return out
+
+
+@dataclass
+class VectorExport:
+    """What `export_vector` wrote: per bus its channel number and frame count."""
+
+    out: str
+    format: VectorFormat
+    channels: dict[str, int] = field(default_factory=dict)
+    frames: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def total(self) -> int:
+        """Frames written."""
+        return sum(self.frames.values())
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON figures."""
+        return {
+            "out": self.out,
+            "format": self.format,
+            "channels": self.channels,
+            "frames": self.frames,
+            "total": self.total,
+        }
+
+
+def export_vector(
+    log: LogFile,
+    out: str | Path,
+    fmt: VectorFormat,
+    *,
+    channels: Mapping[str, int],
+    buses: Iterable[str] | None = None,
+    tick: Callable[[int], None] | None = None,
+) -> VectorExport:
+    """Write the raw frames as Vector ASC or BLF, each bus on its own channel.
+
+    Written by python-can's `can.ASCWriter` / `can.BLFWriter`: the direction is the
+    record's (``msg.is_rx``), CAN FD and remote frames are kept, error frames become the
+    format's error frame (ASC ``ErrorFrame`` without identifier, data or direction; BLF
+    ``CAN_ERROR_EXT`` with identifier and data, without direction). Times are the log's [s]
+    (the file starts with `TIME_ORIGIN_EVENT` at t = 0), to 1 us in ASC and 1 ns in BLF.
+    python-can's readers give channel ``N - 1`` for the file's channel ``N``.
+
+    Parameters
+    ----------
+    log : LogFile
+        The log.
+    out : str or Path
+        Destination file.
+    fmt : {"asc", "blf"}
+        File format.
+    channels : mapping of str to int
+        Channel number (1..`MAX_CHANNEL`) of every exported bus (`channel_map`).
+    buses : iterable of str, optional
+        Only these buses (default all).
+    tick : callable, optional
+        Progress callback (frames so far).
+
+    Raises
+    ------
+    LogFileError
+        No raw frames, or an exported bus without a channel number.
+    """
+    if fmt not in ("asc", "blf"):
+        raise LogFileError(f"export: unknown format {fmt!r} (asc or blf)")
+    if not log.frame_topics():
+        raise LogFileError(f"{log.path}: no raw frames (/can/<bus>/frames) to export")
+    wanted = None if buses is None else list(buses)
+    names = [b for t in log.frame_topics() if (b := frame_topic_bus(t)) is not None]
+    exported = [b for b in names if wanted is None or b in wanted]
+    missing = [b for b in exported if b not in channels]
+    if missing:
+        raise LogFileError(f"{fmt}: no channel number for bus {', '.join(missing)}")
+    result = VectorExport(
+        str(out),
+        fmt,
+        channels={b: channels[b] for b in sorted(exported, key=lambda b: channels[b])},
+        frames={b: 0 for b in sorted(exported, key=lambda b: channels[b])},
+    )
+    writer: can.ASCWriter | can.BLFWriter = (
+        can.ASCWriter(out) if fmt == "asc" else can.BLFWriter(out)
+    )
+    try:
+        writer.log_event(TIME_ORIGIN_EVENT, 0.0)
+        for bus, msg in with_progress(log.frames(wanted), tick):
+            msg.channel = channels[bus] - 1  # the writers add 1 (0-based interface channels)
+            writer.on_message_received(msg)
+            result.frames[bus] += 1
+    finally:
+        writer.stop()
+    return result
