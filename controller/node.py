@@ -49,6 +49,8 @@ STATE_TOPIC = "/controller/state"
 SAFE_CYCLES_BEFORE_EXIT = 5
 ENABLED = 2  # ValveState.ENABLED in VALVE_STATUS_i
 VALVE_FAULT_STATE = 3
+VALVE_SAFE_STATE = 4  # the driver's own stop (E-stop, heartbeat lost): left on a disable ack
+_VALVE_STOPPED = (VALVE_FAULT_STATE, VALVE_SAFE_STATE)
 _OK = FrameResult.OK  # an enum member's attribute lookup costs more than a global's
 #: What a python-can bus raises when it cannot send or receive.
 BUS_ERRORS = (can.CanError, OSError)
@@ -206,6 +208,12 @@ class ControllerNode:
             for pair in self._leg_messages
             for name in pair
         }
+        status_1 = self.db["valves"].get_message_by_name(self.status[0])
+        #: The DBC's names of ``VALVE_STATUS_i``'s ``State`` and ``FaultCode`` codes.
+        self._valve_names = tuple(
+            {int(k): str(v) for k, v in (status_1.get_signal_by_name(sig).choices or {}).items()}
+            for sig in ("State", "FaultCode")
+        )
         self._expected = {
             bus: self._schedule(bus, names)
             for bus, names in (
@@ -518,16 +526,17 @@ class ControllerNode:
                 fault, detail = Fault.VALVE_TIMEOUT, f"{name}: {_reason(vp, name)}"
             elif not valves_enabled:
                 i = next(i for i, v in enumerate(states) if v != ENABLED)
-                fault, detail = Fault.VALVE_FAULT, f"{self.status[i]}: state {states[i]:g}"
+                fault, detail = Fault.VALVE_FAULT, self._valve_detail(i)
         elif fault is Fault.NONE and self.mode is Mode.FAULT:
-            # what a reset needs of the valve side: every driver heard, none in FAULT (a
-            # healthy one leaves it on the disable commands FAULT sends every cycle)
+            # what a reset needs of the valve side: every driver heard, none in FAULT or SAFE
+            # (a healthy one leaves them on the disable commands FAULT sends every cycle, SAFE
+            # once its own cause is gone)
             if not valves_valid:
                 name = self.status[next(i for i, v in enumerate(states) if v is None)]
                 fault, detail = Fault.VALVE_TIMEOUT, f"{name}: {_reason(vp, name)}"
-            elif VALVE_FAULT_STATE in states:
-                i = states.index(VALVE_FAULT_STATE)
-                fault, detail = Fault.VALVE_FAULT, f"{self.status[i]}: state {states[i]:g}"
+            elif VALVE_FAULT_STATE in states or VALVE_SAFE_STATE in states:
+                i = next(i for i, v in enumerate(states) if v in _VALVE_STOPPED)
+                fault, detail = Fault.VALVE_FAULT, self._valve_detail(i)
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
         # (the DBC: a lost ESTOP frame counts as STOP); before that it only blocks start-up
         stop_s, stop_v = _signal(sp, "ESTOP", "StopRequest"), _signal(vp, "ESTOP", "StopRequest")
@@ -546,6 +555,17 @@ class ControllerNode:
         if inputs is None:
             inputs = self._inputs_seen[key] = Inputs(*key)
         return inputs
+
+    def _valve_detail(self, i: int) -> str:
+        """Valve ``i``'s reported state and fault code, by the DBC's names, e.g.
+        ``VALVE_STATUS_2: SAFE (ESTOP)``."""
+        name = self.status[i]
+        v = self.parser["valves"].values(name)
+        if v is None:
+            return f"{name}: not valid"
+        state, code = int(v["State"]), int(v["FaultCode"])
+        states, codes = self._valve_names
+        return f"{name}: {states.get(state, str(state))} ({codes.get(code, str(code))})"
 
     def _bad_status(self) -> str:
         """Which sensor reports a Status other than OK, and which (the DBC's name for it)."""

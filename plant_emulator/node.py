@@ -1,9 +1,11 @@
 """The plant-emulator node: plays every device of the rig's DBCs over CAN.
 
 Per leg it is the servo-valve driver (consumes ``VALVE_CMD_i``, answers ``VALVE_STATUS_i``,
-watchdog of `plant_emulator.valve_driver`), the displacement sensor (``POS_i``) and the
-pressure transducers (``PRES_i``); it is also the E-stop panel (``ESTOP``, released unless a
-fault is injected). The hydraulics run whatever the controller does.
+with the command watchdog and the SAFE rules of `plant_emulator.valve_driver`: the drivers
+watch the controller's ``CTRL_HEARTBEAT`` and the ``ESTOP`` frames as they went out on the
+valves bus), the displacement sensor (``POS_i``) and the pressure transducers (``PRES_i``); it
+is also the E-stop panel (``ESTOP``, released unless a fault is injected). The hydraulics run
+whatever the controller does.
 
 One cycle at step ``k`` (time ``t_k = k T``), the emulator's read -> update -> write:
 
@@ -42,6 +44,7 @@ from plant_emulator.platform import CoupledPlant, PlatformParams
 from plant_emulator.valve_driver import (
     DriverState,
     ValveCommand,
+    ValveFault,
     ValveMode,
     ValveState,
     driver_step,
@@ -57,6 +60,7 @@ VALVE_MODES = tuple(ValveMode)
 VALVE_STATE_NAMES = tuple(s.name for s in ValveState)
 """`ValveState` names by value (0..4), for ``/emulator/truth`` (cheaper than ``.name``)."""
 _OK = FrameResult.OK  # bound once: an enum member lookup costs ~10x a global's
+_NO_STOP, _ESTOP, _HEARTBEAT_LOST = ValveFault.NONE, ValveFault.ESTOP, ValveFault.HEARTBEAT_LOST
 
 
 @dataclass
@@ -69,6 +73,7 @@ class EmulatorCounters:
     frames_rejected: int = 0
     clamp_events: int = 0
     watchdog_trips: int = 0
+    safe_stops: int = 0
     rejected_by_reason: dict[str, int] = field(default_factory=dict)
 
 
@@ -79,7 +84,7 @@ class EmulatorNode:
     ----------
     rig : RigParams
     cfg : NodeConfig
-        Loop period, timing mode, transport delay, valve watchdog.
+        Loop period, timing mode, transport delay, valve watchdog, heartbeat timeout.
     scenario : Scenario
         The load force applied to each leg (``LegScenario.load``) and the run length.
     buses : mapping
@@ -132,6 +137,15 @@ class EmulatorNode:
         self._expect_cmds = {"valves": self.cmd_ids}
         self._expect_cmds_hb = {"valves": self.cmd_ids | {self.hb_id}}
         self.estop_every = self._every(self.db["sensors"].get_message_by_name("ESTOP").cycle_time)
+        #: The valve drivers' receiver of the panel: the ESTOP frames as they went out on the
+        #: valves bus (after any injected fault), with the parser's checks and timeout, as the
+        #: controller's own ESTOP receiver has them.
+        self.panel = Parser(self.db["valves"], ["ESTOP"], loop_period_s=self.period_s)
+        self.estop_id = self.db["valves"].get_message_by_name("ESTOP").frame_id
+        self.heartbeat_timeout_ns = round(cfg.timeouts.heartbeat_timeout * 1e9)
+        self._hb_valid_ns: int | None = None  # when the last valid heartbeat arrived
+        #: what the drivers see of the stop chain at the last step (`driver_step`'s ``stop``)
+        self.stop_cause = _ESTOP
         legs = scenario.legs[: self.n]
         #: the legs' load sinusoids (amplitude, omega, phase, offset) as floats, leg by leg
         self.load_sinusoids = tuple(
@@ -250,6 +264,7 @@ class EmulatorNode:
         hb = self.parser.values("CTRL_HEARTBEAT")
         if hb is None:
             return
+        self._hb_valid_ns = t_ns
         state = int(hb["State"])
         if state == SAFE and self.safe_since_step is None:
             self.safe_since_step = self.step_k
@@ -286,13 +301,32 @@ class EmulatorNode:
         return self.step_k >= self.end_step
 
     # -- update -----------------------------------------------------------------------------
+    def _stop_cause(self, t_ns: int) -> ValveFault:
+        """What the drivers see of the stop chain at ``t_ns`` (`driver_step`'s ``stop``).
+
+        ``ESTOP`` while the panel's frame on the valves bus says STOP or is not valid (never
+        received yet, lost, or failing its checks: the DBC counts a lost ESTOP as STOP);
+        else ``HEARTBEAT_LOST`` when no valid ``CTRL_HEARTBEAT`` arrived within
+        ``timeouts.heartbeat_timeout``; else ``NONE``.
+        """
+        panel = self.panel
+        panel.check(t_ns)
+        estop = panel.values("ESTOP")
+        if estop is None or estop["StopRequest"]:
+            return _ESTOP
+        last = self._hb_valid_ns
+        if last is None or t_ns - last > self.heartbeat_timeout_ns:
+            return _HEARTBEAT_LOST
+        return _NO_STOP
+
     def _drive(self, t_ns: int) -> list[float]:
         """Step the valve drivers to ``t_ns`` with the pending commands; their spool targets."""
         drivers, pending, watchdog_ns = self.drivers, self.pending, self.watchdog_ns
+        self.stop_cause = stop = self._stop_cause(t_ns)
         targets = [0.0] * self.n
         changed = False
         for i, before in enumerate(drivers):
-            after, targets[i] = driver_step(before, pending[i], t_ns, watchdog_ns)
+            after, targets[i] = driver_step(before, pending[i], t_ns, watchdog_ns, stop)
             drivers[i] = after
             pending[i] = None
             if after.state is not before.state:
@@ -303,8 +337,12 @@ class EmulatorNode:
         return targets
 
     def _transition(self, i: int, before: ValveState, after: DriverState, t_ns: int) -> None:
-        """Log valve ``i``'s state change; a change to FAULT is a watchdog trip."""
+        """Log valve ``i``'s state change; a change to FAULT is a watchdog trip, one to SAFE a
+        safe stop (E-stop or heartbeat lost)."""
         level = "ERROR" if after.state is ValveState.FAULT else "INFO"
+        if after.state is ValveState.SAFE:
+            level = "WARNING"
+            self.counters.safe_stops += 1
         if after.state is ValveState.FAULT:
             self.counters.watchdog_trips += 1
             last = after.last_cmd_ns
@@ -417,11 +455,16 @@ class EmulatorNode:
         self.buses[bus].send(msg)
         self.rec.frame(bus, msg, t_ns, tx=True)
         self.counters.frames_sent += 1
+        if bus == "valves" and msg.arbitration_id == self.estop_id:
+            self.panel.update(msg, t_ns)
 
     def _put(self, bus: str, msg: can.Message, t_ns: int) -> None:
+        """Send one frame (tampered or not); an ESTOP on the valves bus reaches the drivers."""
         self.buses[bus].send(msg)
         self.rec.frame(bus, msg, t_ns, tx=True)
         self.counters.frames_sent += 1
+        if bus == "valves" and msg.arbitration_id == self.estop_id:
+            self.panel.update(msg, t_ns)
 
     def _write(self, step: int, t_ns: int, rows: list[list[float]]) -> None:
         """The status and sensor frames of the state ``rows`` (`Plant.x` as lists) at ``t_ns``."""
@@ -511,6 +554,7 @@ class EmulatorNode:
             "rejected_by_reason": c.rejected_by_reason,
             "clamp_events": c.clamp_events,
             "watchdog_trips": c.watchdog_trips,
+            "safe_stops": c.safe_stops,
             "trips": self.trips,
             "valve_states": [d.state.name for d in self.drivers],
             **(

@@ -3,10 +3,19 @@
 A pure state machine per valve::
 
     INIT -> DISABLED <-> ENABLED
-               ^            | no valid command for the watchdog time
-               |            v
-               +-------- FAULT (CMD_TIMEOUT): spool nulled; left only by a valid
-                          command with Enable = 0 (the controller acknowledges)
+               ^  ^         |  |  no valid command for the watchdog time
+               |  |         |  v
+               |  +---------|-- FAULT (CMD_TIMEOUT): spool nulled; left only by a valid
+               |            |    command with Enable = 0 (the controller acknowledges)
+               |            v  E-stop pressed or its frame lost (ESTOP), or the controller's
+               +----------- SAFE  heartbeat lost (HEARTBEAT_LOST): spool nulled; left once the
+                                  cause is gone, by a valid command with Enable = 0
+
+The rig bus DBC's rules (``CTRL_HEARTBEAT``: "the valve drivers go SAFE when it is lost";
+``ESTOP``: "every node goes SAFE on STOP or when this frame is lost"). While such a cause is
+present a driver in DISABLED does not enable (a command with Enable = 1 leaves it DISABLED), so
+before the panel's and the controller's first valid frames nothing can be enabled. A FAULT keeps
+its own cause (the first cause stays, as in the controller).
 
 The spool target is the commanded setpoint only in ENABLED with mode SPOOL_POSITION; in every
 other case it is the safe position 0 (hydraulic null: the cylinder holds). Commands that failed
@@ -38,6 +47,10 @@ class ValveFault(IntEnum):
     CMD_E2E = 2
     SPOOL_FOLLOWING = 3
     SUPPLY_LOW = 4
+    OVERTEMP = 5
+    HEARTBEAT_LOST = 6
+    ESTOP = 7
+    INTERNAL = 8
 
 
 class ValveMode(IntEnum):
@@ -50,11 +63,12 @@ class ValveMode(IntEnum):
 
 # the members driver_step compares with, bound once (a class attribute lookup on an enum
 # costs ~10x a global's, and it runs for every valve every cycle)
-_INIT, _DISABLED, _ENABLED, _FAULT = (
+_INIT, _DISABLED, _ENABLED, _FAULT, _SAFE = (
     ValveState.INIT,
     ValveState.DISABLED,
     ValveState.ENABLED,
     ValveState.FAULT,
+    ValveState.SAFE,
 )
 _NO_FAULT, _CMD_TIMEOUT = ValveFault.NONE, ValveFault.CMD_TIMEOUT
 _MODE_DISABLED, _SPOOL_POSITION = ValveMode.DISABLED, ValveMode.SPOOL_POSITION
@@ -87,7 +101,11 @@ class DriverState:
 
 
 def driver_step(
-    s: DriverState, cmd: ValveCommand | None, t_ns: int, watchdog_ns: int
+    s: DriverState,
+    cmd: ValveCommand | None,
+    t_ns: int,
+    watchdog_ns: int,
+    stop: ValveFault = _NO_FAULT,
 ) -> tuple[DriverState, float]:
     """Advance one valve driver to time ``t_ns``; returns ``(new state, spool target)``.
 
@@ -101,6 +119,11 @@ def driver_step(
         Time of this step, ns.
     watchdog_ns : int
         A driver in ENABLED without a valid command for longer than this goes to FAULT.
+    stop : ValveFault
+        What the driver sees of the rig's stop chain at ``t_ns``: ``ESTOP`` (the E-stop
+        pressed, or its frame not valid), ``HEARTBEAT_LOST`` (no valid controller heartbeat
+        within its timeout), or ``NONE``. Anything but NONE sends an ENABLED driver to SAFE
+        and keeps a DISABLED or SAFE one from enabling.
     """
     last = s.last_cmd_ns if cmd is None else t_ns
     state = s.state
@@ -112,6 +135,14 @@ def driver_step(
         return DriverState(_FAULT, s.fault, last), 0.0
     if state is _ENABLED and (last is None or t_ns - last > watchdog_ns):
         return DriverState(_FAULT, _CMD_TIMEOUT, last), 0.0
+    if stop is not _NO_FAULT:
+        if state is _ENABLED:
+            return DriverState(_SAFE, stop, last), 0.0
+        return DriverState(state, s.fault, last), 0.0  # DISABLED or SAFE: stays
+    if state is _SAFE:
+        if cmd is not None and not cmd.enable:
+            return DriverState(_DISABLED, _NO_FAULT, last), 0.0
+        return DriverState(_SAFE, s.fault, last), 0.0
     if cmd is None:
         target = s.setpoint if state is _ENABLED else 0.0
         return DriverState(state, s.fault, last, target), target

@@ -384,6 +384,8 @@ def test_a_new_press_after_the_cause_is_gone_resets() -> None:
     assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
     t_reset = next(t for t, m, _ in tr if m == "WAIT_SENSORS" and t > 0.5)
     assert 0.9 <= t_reset <= 0.96  # at the press (the debounce's 3rd frame), not before
+    emu = ctl.emulator  # type: ignore[attr-defined]
+    assert emu.counters.safe_stops == RIG.n_legs  # the drivers saw the E-stop too: SAFE
 
 
 def test_a_press_while_the_cause_holds_is_not_kept_for_later() -> None:
@@ -566,3 +568,64 @@ def test_a_bus_error_does_not_replace_a_latched_fault() -> None:
     assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.ESTOP)
     ctl.on_bus_error("sensors", "recv", can.CanOperationError("down"), 300 * PERIOD)
     assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.ESTOP)
+
+
+class _HeartbeatGate:
+    """The controller's valves bus with its ``CTRL_HEARTBEAT`` frames kept off the bus while
+    ``closed`` is set (a controller whose heartbeat task died while the cycle goes on)."""
+
+    def __init__(self, inner: Any, hb_id: int) -> None:
+        self.inner, self.hb_id, self.closed = inner, hb_id, False
+
+    def send(self, msg: Any, timeout: float | None = None) -> None:
+        if not (self.closed and msg.arbitration_id == self.hb_id):
+            self.inner.send(msg, timeout)
+
+    def recv(self, timeout: float | None = None) -> Any:
+        return self.inner.recv(timeout)
+
+    def shutdown(self) -> None:
+        self.inner.shutdown()
+
+
+def test_a_lost_heartbeat_stops_the_drivers_and_blocks_the_reset_until_it_is_back() -> None:
+    """The heartbeat is kept off the bus from 0.3 s while the commands go on: after
+    ``heartbeat_timeout`` the emulated drivers go SAFE (HEARTBEAT_LOST), the controller
+    latches VALVE_FAULT naming it, a reset pressed while the heartbeat is still missing is
+    refused, and one pressed after it is back starts the run again."""
+    from hil.can.packer import Packer
+
+    emu, ctl, _ = _pair(30.0)
+    hb_id = ctl.db["valves"].get_message_by_name("CTRL_HEARTBEAT").frame_id
+    gate = _HeartbeatGate(ctl.buses["valves"], hb_id)
+    ctl.buses = {**ctl.buses, "valves": gate}  # type: ignore[dict-item]
+    panel = emu.buses["valves"]  # the panel's frames come from the emulator's side
+    packer = Packer(ctl.db["valves"])
+    try:
+        for k in range(700):
+            gate.closed = 150 <= k < 450
+            if k % 10 == 0:  # the panel: pressed 0.6-0.7 s (heartbeat gone), 1.0-1.1 s (back)
+                press = 300 <= k < 350 or 500 <= k < 550
+                panel.send(packer.pack("CTRL_RESET", {"ResetRequest": int(press)}, k * PERIOD))
+            _step(k, emu, ctl)
+            if k == 400:
+                assert {(d.state.name, d.fault.name) for d in emu.drivers} == {
+                    ("SAFE", "HEARTBEAT_LOST")
+                }
+                assert all(t == 0.0 for t in emu.spool_targets)
+                assert ctl.mode is Mode.FAULT
+                assert "VALVE_STATUS_1: SAFE (HEARTBEAT_LOST)" in ctl.fault_detail
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    tr = ctl.transitions
+    t_fault = next(t for t, m, _ in tr if m == "FAULT")
+    timeout_s = CFG.timeouts.heartbeat_timeout
+    # the last heartbeat went out at or before 0.3 s; the drivers' SAFE is seen a cycle later
+    assert 0.3 + timeout_s - 0.02 <= t_fault <= 0.3 + timeout_s + 0.01, tr
+    assert next(f for _, m, f in tr if m == "FAULT") == "VALVE_FAULT"
+    modes = [m for _, m, _ in tr]
+    assert modes.count("RUNNING") == 2 and modes.count("FAULT") == 1, tr
+    t_reset = next(t for t, m, _ in tr if m == "WAIT_SENSORS" and t > 0.3)
+    assert 1.0 <= t_reset <= 1.06, tr  # the second press; the first was refused
+    assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
+    assert emu.counters.safe_stops == RIG.n_legs and emu.counters.watchdog_trips == 0

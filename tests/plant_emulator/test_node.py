@@ -13,12 +13,14 @@ import numpy as np
 from controller.reference import Sinusoid
 from hil.can.database import load_bus
 from hil.can.membus import MemoryNetwork
+from hil.can.packer import Packer
 from hil.config import load_rig
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all
 from hil.runtime.recorder import MemoryRecorder
 from hil.scenario import LegScenario, Scenario, load_scenario
 from hil.session import memory_buses
+from plant_emulator.faults import FaultPlan
 from plant_emulator.hydraulics import P1, P2, XV, YDOT, Y
 from plant_emulator.node import TRUTH_TOPIC, VALVE_MODES, EmulatorNode
 from plant_emulator.valve_driver import DriverState, ValveCommand, ValveFault, ValveMode, ValveState
@@ -169,9 +171,11 @@ def test_truth_names_each_valve_state_and_keeps_its_lists() -> None:
     rec = MemoryRecorder()
     period_ns = CFG.loop.period_ns
     with _node(load_scenario("paper", RIG.n_legs, 1.0), rec) as (node, _):
+        heartbeat = _Heartbeat(node)
         seen = []
         for step in range(40):
-            if 2 <= step < 10:  # valid commands, then none: the watchdog trips
+            heartbeat.send(step * period_ns)
+            if 14 <= step < 20:  # valid commands (panel and heartbeat valid), then none
                 node.pending[:] = [ValveCommand(0.0, True, ValveMode.SPOOL_POSITION)] * RIG.n_legs
             node.cycle(step, step * period_ns)
             seen.append([d.state.name for d in node.drivers])
@@ -183,3 +187,142 @@ def test_truth_names_each_valve_state_and_keeps_its_lists() -> None:
     assert {"DISABLED", "ENABLED", "FAULT"} <= {name for names in seen for name in names}
     for r, before in zip(truth, snapshot, strict=True):
         assert {k: v for k, v in r.items() if isinstance(v, list)} == before
+
+
+class _Heartbeat:
+    """The controller's ``CTRL_HEARTBEAT`` as the emulator receives it (packed, checked)."""
+
+    def __init__(self, node: EmulatorNode, state: int = 3) -> None:
+        self.node, self.state = node, state
+        self.packer = Packer(load_bus("valves"))
+
+    def send(self, t_ns: int) -> None:
+        values = {"State": self.state, "FaultCode": 0, "CycleOverruns": 0}
+        self.node.on_frame("valves", self.packer.pack("CTRL_HEARTBEAT", values, t_ns), t_ns)
+
+
+def _enable_all(node: EmulatorNode) -> None:
+    node.pending[:] = [ValveCommand(1e-4, True, ValveMode.SPOOL_POSITION)] * RIG.n_legs
+
+
+def _disable_all(node: EmulatorNode) -> None:
+    node.pending[:] = [ValveCommand(0.0, False, ValveMode.DISABLED)] * RIG.n_legs
+
+
+def _states(node: EmulatorNode) -> set[tuple[str, str]]:
+    return {(d.state.name, d.fault.name) for d in node.drivers}
+
+
+def test_drivers_do_not_enable_before_panel_and_heartbeat_are_valid() -> None:
+    """Enable commands from the first step: the drivers stay DISABLED until the panel's
+    ESTOP frames (debounced) and a controller heartbeat are valid, then they enable."""
+    period_ns = CFG.loop.period_ns
+    with _node(load_scenario("paper", RIG.n_legs, 1.0)) as (node, _):
+        heartbeat = _Heartbeat(node)
+        enabled_at = None
+        for step in range(30):
+            t_ns = step * period_ns
+            if step >= 20:
+                heartbeat.send(t_ns)
+            _enable_all(node)
+            node.cycle(step, t_ns)
+            if step < 20:
+                assert node.stop_cause in (ValveFault.ESTOP, ValveFault.HEARTBEAT_LOST)
+                assert _states(node) <= {("INIT", "NONE"), ("DISABLED", "NONE")}
+                assert node.spool_targets == [0.0] * RIG.n_legs
+            if enabled_at is None and _states(node) == {("ENABLED", "NONE")}:
+                enabled_at = step
+        assert node.stop_cause is ValveFault.NONE
+        assert enabled_at is not None and enabled_at >= 21  # heartbeat valid after 3 frames
+
+
+def _running(node: EmulatorNode, heartbeat: _Heartbeat, steps: range) -> None:
+    for step in steps:
+        t_ns = step * CFG.loop.period_ns
+        heartbeat.send(t_ns)
+        _enable_all(node)
+        node.cycle(step, t_ns)
+
+
+def test_heartbeat_lost_sends_enabled_drivers_safe_until_acknowledged() -> None:
+    """Commands keep coming but the heartbeat stops: after ``heartbeat_timeout`` every driver
+    goes SAFE (HEARTBEAT_LOST) with a null spool, enable commands do not leave it, and once
+    the heartbeat is back a disable command does (DISABLED)."""
+    period_ns = CFG.loop.period_ns
+    timeout_steps = round(CFG.timeouts.heartbeat_timeout * 1e9 / period_ns)
+    rec = MemoryRecorder()
+    with _node(load_scenario("paper", RIG.n_legs, 1.0), rec) as (node, _):
+        heartbeat = _Heartbeat(node)
+        _running(node, heartbeat, range(30))
+        assert _states(node) == {("ENABLED", "NONE")}
+        last_hb_step = 29
+        safe_at = None
+        for step in range(30, 30 + timeout_steps + 5):  # commands, no heartbeat
+            _enable_all(node)
+            node.cycle(step, step * period_ns)
+            if safe_at is None and _states(node) != {("ENABLED", "NONE")}:
+                safe_at = step
+        assert _states(node) == {("SAFE", "HEARTBEAT_LOST")}
+        assert node.spool_targets == [0.0] * RIG.n_legs
+        assert safe_at == last_hb_step + timeout_steps + 1  # the first step past the timeout
+        k = 30 + timeout_steps + 5
+        _running(node, heartbeat, range(k, k + 10))  # heartbeat back, enable: still SAFE
+        assert _states(node) == {("SAFE", "HEARTBEAT_LOST")}
+        _disable_all(node)
+        node.cycle(k + 10, (k + 10) * period_ns)
+        assert _states(node) == {("DISABLED", "NONE")}
+        _running(node, heartbeat, range(k + 11, k + 13))
+        assert _states(node) == {("ENABLED", "NONE")}
+    assert node.counters.safe_stops == RIG.n_legs
+    assert node.counters.watchdog_trips == 0
+    events = [e for e in rec.events if "SAFE (HEARTBEAT_LOST)" in e[3]]
+    assert len(events) == RIG.n_legs and all(e[1] == "WARNING" for e in events)
+
+
+def test_estop_pressed_or_lost_sends_drivers_safe_until_released_and_acknowledged() -> None:
+    """The panel's STOP (or its frame lost or corrupted on the valves bus) sends ENABLED
+    drivers SAFE (ESTOP); they stay there while it lasts, and a disable command after the
+    release brings them back to DISABLED."""
+    period_ns = CFG.loop.period_ns
+    for spec in ("estop@0.1-0.2", "dropout:ESTOP@0.1-0.2", "crc:ESTOP@0.1-0.2"):
+        faults = FaultPlan.parse([spec])
+        net = MemoryNetwork()
+        buses = memory_buses(net, "emulator")
+        try:
+            scenario = load_scenario("paper", RIG.n_legs, 1.0)
+            node = EmulatorNode(RIG, CFG, scenario, buses, None, faults)
+            heartbeat = _Heartbeat(node)
+            _running(node, heartbeat, range(50))  # 0.1 s
+            assert _states(node) == {("ENABLED", "NONE")}, spec
+            _running(node, heartbeat, range(50, 100))  # the window: pressed / lost
+            assert _states(node) == {("SAFE", "ESTOP")}, spec
+            assert node.spool_targets == [0.0] * RIG.n_legs
+            _running(node, heartbeat, range(100, 140))  # released, enable: still SAFE
+            assert _states(node) == {("SAFE", "ESTOP")}, spec
+            _disable_all(node)
+            node.cycle(140, 140 * period_ns)
+            assert _states(node) == {("DISABLED", "NONE")}, spec
+        finally:
+            close_all(buses.values())
+
+
+def test_a_fault_keeps_its_cause_under_an_estop() -> None:
+    """A driver latched in FAULT by its watchdog stays FAULT (CMD_TIMEOUT) when the E-stop
+    is pressed: the first cause stays; the disable acknowledgement still clears it."""
+    period_ns = CFG.loop.period_ns
+    faults = FaultPlan.parse(["estop@0.1"])
+    net = MemoryNetwork()
+    buses = memory_buses(net, "emulator")
+    try:
+        node = EmulatorNode(RIG, CFG, load_scenario("paper", RIG.n_legs, 1.0), buses, None, faults)
+        heartbeat = _Heartbeat(node)
+        _running(node, heartbeat, range(40))
+        for step in range(40, 60):  # no commands: the watchdog trips before the E-stop
+            heartbeat.send(step * period_ns)
+            node.cycle(step, step * period_ns)
+        assert _states(node) == {("FAULT", "CMD_TIMEOUT")}
+        _disable_all(node)
+        node.cycle(60, 60 * period_ns)
+        assert _states(node) == {("DISABLED", "NONE")}
+    finally:
+        close_all(buses.values())

@@ -1,9 +1,11 @@
-"""Tests of the emulated servo-valve driver: enable handling and the command watchdog."""
+"""Tests of the emulated servo-valve driver: enable handling, the command watchdog, and the
+SAFE rules (E-stop, heartbeat lost)."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 
+from hil.can.database import load_bus
 from plant_emulator.valve_driver import (
     DriverState,
     ValveCommand,
@@ -72,3 +74,54 @@ def test_driver_step_leaves_its_inputs_as_they_were() -> None:
         assert s == s_copy and cmd == cmd_copy
         s = new
     assert s.state is ValveState.DISABLED
+
+
+ACK = ValveCommand(0.0, enable=False, mode=ValveMode.DISABLED)
+
+
+def test_a_stop_cause_sends_an_enabled_driver_safe_and_blocks_enabling() -> None:
+    for cause in (ValveFault.ESTOP, ValveFault.HEARTBEAT_LOST):
+        s = enabled_at(0)
+        s, target = driver_step(s, RUN, MS, WD, cause)
+        assert (s.state, s.fault, target) == (ValveState.SAFE, cause, 0.0)
+        s, target = driver_step(s, RUN, 2 * MS, WD, cause)  # enable while it lasts: SAFE
+        assert (s.state, s.fault, target) == (ValveState.SAFE, cause, 0.0)
+        s, target = driver_step(s, ACK, 3 * MS, WD, cause)  # ack while it lasts: SAFE
+        assert (s.state, target) == (ValveState.SAFE, 0.0)
+        s, target = driver_step(s, RUN, 4 * MS, WD)  # gone, but enable is no ack
+        assert (s.state, s.fault, target) == (ValveState.SAFE, cause, 0.0)
+        s, target = driver_step(s, None, 40 * MS, WD)  # no watchdog in SAFE
+        assert (s.state, target) == (ValveState.SAFE, 0.0)
+        s, target = driver_step(s, ACK, 41 * MS, WD)
+        assert (s.state, s.fault, target) == (ValveState.DISABLED, ValveFault.NONE, 0.0)
+        s, target = driver_step(s, RUN, 42 * MS, WD)
+        assert (s.state, target) == (ValveState.ENABLED, RUN.setpoint)
+
+
+def test_a_disabled_driver_does_not_enable_while_a_stop_cause_lasts() -> None:
+    s, _ = driver_step(DriverState(), None, 0, WD, ValveFault.ESTOP)  # INIT -> DISABLED
+    assert s.state is ValveState.DISABLED
+    for k in range(1, 5):
+        s, target = driver_step(s, RUN, k * MS, WD, ValveFault.ESTOP)
+        assert (s.state, s.fault, target) == (ValveState.DISABLED, ValveFault.NONE, 0.0)
+    s, target = driver_step(s, RUN, 5 * MS, WD)
+    assert (s.state, target) == (ValveState.ENABLED, RUN.setpoint)
+
+
+def test_the_watchdog_comes_first_and_a_fault_keeps_its_cause() -> None:
+    s = enabled_at(0)
+    s, _ = driver_step(s, None, WD + 1, WD, ValveFault.ESTOP)  # both: the watchdog's FAULT
+    assert (s.state, s.fault) == (ValveState.FAULT, ValveFault.CMD_TIMEOUT)
+    s, _ = driver_step(s, RUN, WD + 2 * MS, WD, ValveFault.ESTOP)
+    assert (s.state, s.fault) == (ValveState.FAULT, ValveFault.CMD_TIMEOUT)
+    s, _ = driver_step(s, ACK, WD + 3 * MS, WD, ValveFault.ESTOP)  # ack: DISABLED, blocked
+    assert (s.state, s.fault) == (ValveState.DISABLED, ValveFault.NONE)
+
+
+def test_fault_codes_are_the_dbc_value_table() -> None:
+    db = load_bus("valves")
+    for name in ("State", "FaultCode"):
+        choices = db.get_message_by_name("VALVE_STATUS_1").get_signal_by_name(name).choices
+        enum = ValveState if name == "State" else ValveFault
+        assert choices is not None
+        assert {int(k): str(v) for k, v in choices.items()} == {m.value: m.name for m in enum}
