@@ -171,12 +171,14 @@ class ControllerNode:
                 [*self.pos, *self.pres, "ESTOP"],
                 timeouts_s=sensor_timeouts,
                 loop_period_s=period_s,
+                accept_fd=cfg.buses.sensors.fd,
             ),
             "valves": Parser(
                 self.db["valves"],
                 [*self.status, "ESTOP", "CTRL_RESET"],
                 timeouts_s=dict.fromkeys(self.status, cfg.timeouts.sensor_timeout),
                 loop_period_s=period_s,
+                accept_fd=cfg.buses.valves.fd,
             ),
         }
         self.names_by_id = {

@@ -120,7 +120,10 @@ class EmulatorNode:
         self.status_names = [f"VALVE_STATUS_{i + 1}" for i in range(self.n)]
         self.sensor_names = [(f"POS_{i + 1}", f"PRES_{i + 1}") for i in range(self.n)]
         self.parser = Parser(
-            self.db["valves"], [*self.cmd_names, "CTRL_HEARTBEAT"], loop_period_s=self.period_s
+            self.db["valves"],
+            [*self.cmd_names, "CTRL_HEARTBEAT"],
+            loop_period_s=self.period_s,
+            accept_fd=cfg.buses.valves.fd,
         )
         self.cmd_ids = frozenset(
             self.db["valves"].get_message_by_name(n).frame_id for n in self.cmd_names

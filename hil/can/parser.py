@@ -85,6 +85,11 @@ class Parser:
     loop_period_s : float, optional
         Control-loop period [s]; replaces the cycle time of ``LoopSynchronous`` messages
         (default: their ``GenMsgCycleTime``).
+    accept_fd : bool
+        False on a node configured for classic CAN: a CAN FD frame is then not a tracked
+        message (UNKNOWN_ID, like an extended-ID frame with a tracked ID's number), whatever
+        its ID and payload; no device on a classic bus sends one. True (default) accepts
+        both formats, as a CAN FD controller does.
 
     Raises
     ------
@@ -102,6 +107,7 @@ class Parser:
         timeouts_s: Mapping[str, float] | None = None,
         debounce: int = 3,
         loop_period_s: float | None = None,
+        accept_fd: bool = True,
     ) -> None:
         if type(debounce) is not int or debounce < 1:
             raise DbcError(f"debounce must be an int >= 1, got {debounce!r}")
@@ -142,8 +148,10 @@ class Parser:
         if timeouts_s:
             raise DbcError(f"timeouts_s names untracked message {sorted(timeouts_s)[0]!r}")
         self._state_list = list(self._states.values())
-        #: Frames whose ID is not tracked (also remote and error frames).
+        #: Frames whose ID is not tracked (also remote and error frames, and CAN FD frames
+        #: when ``accept_fd`` is False).
         self.unknown_count = 0
+        self.accept_fd = accept_fd
 
     @staticmethod
     def _key(frame_id: int, extended: bool) -> int:
@@ -186,7 +194,12 @@ class Parser:
         st = self._by_id.get(
             msg.arbitration_id | (1 << 31) if msg.is_extended_id else msg.arbitration_id
         )
-        if st is None or msg.is_error_frame or msg.is_remote_frame:
+        if (
+            st is None
+            or msg.is_error_frame
+            or msg.is_remote_frame
+            or (msg.is_fd and not self.accept_fd)
+        ):
             self.unknown_count += 1
             return FrameResult.UNKNOWN_ID
         data: bytes | bytearray | None = msg.data  # can.Message makes it a bytearray

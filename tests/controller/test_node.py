@@ -629,3 +629,35 @@ def test_a_lost_heartbeat_stops_the_drivers_and_blocks_the_reset_until_it_is_bac
     assert 1.0 <= t_reset <= 1.06, tr  # the second press; the first was refused
     assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
     assert emu.counters.safe_stops == RIG.n_legs and emu.counters.watchdog_trips == 0
+
+
+def test_a_classic_node_does_not_take_can_fd_frames() -> None:
+    """On buses configured classic (the default) an FD frame with a consumed ID and a valid
+    payload is rejected (UNKNOWN_ID) by both nodes and never reaches the control law."""
+    import can
+
+    from hil.can.packer import Packer
+
+    def as_fd(msg: can.Message) -> can.Message:
+        return can.Message(arbitration_id=msg.arbitration_id, data=msg.data, is_fd=True)
+
+    emu, ctl, _ = _pair()
+    try:
+        for k in range(40):
+            _step(k, emu, ctl)
+        assert ctl.mode is Mode.RUNNING
+        good = dict(ctl.parser["sensors"].values("POS_1") or {})
+        forged = Packer(ctl.db["sensors"]).pack(
+            "POS_1", {"Position": 0.5, "Velocity": 0.0, "Status": 0}, 40 * PERIOD
+        )
+        ctl.on_frame("sensors", as_fd(forged), 40 * PERIOD)
+        assert ctl.rejected == {"UNKNOWN_ID": 1}
+        assert ctl.parser["sensors"].values("POS_1") == good
+        cmd = Packer(ctl.db["valves"]).pack(
+            "VALVE_CMD_1", {"SpoolSetpoint": 0.0, "Enable": 0, "Mode": 0}, 40 * PERIOD
+        )
+        emu.on_frame("valves", as_fd(cmd), 40 * PERIOD)
+        assert emu.counters.rejected_by_reason == {"UNKNOWN_ID": 1}
+        assert emu.pending[0] is None
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])

@@ -107,6 +107,21 @@ def test_dlc_errors_and_unknown_ids_never_raise(protected_frames):
         assert parser.update(good, 0) is FrameResult.OK
 
 
+def test_an_fd_frame_is_not_a_tracked_message_on_a_classic_node(protected_frames):
+    """With ``accept_fd=False`` (a node configured for classic CAN) a CAN FD frame with a
+    tracked ID and a payload that passes every check is UNKNOWN_ID and changes nothing; the
+    default accepts it, as a CAN FD controller does."""
+    for db, name, good in protected_frames:
+        fd = can.Message(
+            arbitration_id=good.arbitration_id, data=good.data, is_extended_id=False, is_fd=True
+        )
+        classic = Parser(db, [name], debounce=1, accept_fd=False)
+        assert classic.update(fd, 0) is FrameResult.UNKNOWN_ID
+        assert classic.unknown_count == 1 and classic.values(name) is None
+        assert classic.update(good, 0) is FrameResult.OK
+        assert Parser(db, [name], debounce=1).update(fd, 0) is FrameResult.OK
+
+
 def test_payload_of_another_message_is_a_crc_failure(valves_db):
     """Same layout, other data ID: a frame on the wrong ID (masquerade) is rejected."""
     packer, parser = Packer(valves_db), Parser(valves_db, ["VALVE_CMD_2"], debounce=1)
