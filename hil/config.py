@@ -17,7 +17,15 @@ from pathlib import Path
 from typing import Any, Literal
 
 from hil.errors import ConfigError
-from hil.units import FRACTION, NONNEGATIVE, load_dataclass, merge, quantity
+from hil.units import (
+    FRACTION,
+    NONNEGATIVE,
+    Plausible,
+    load_dataclass,
+    merge,
+    plausible_range,
+    quantity,
+)
 
 VolumeModel = Literal["constant", "stroke"]
 SpoolModel = Literal["ideal", "second_order"]
@@ -27,11 +35,25 @@ SpoolModel = Literal["ideal", "second_order"]
 class FluidParams:
     """Oil and supply, eqs. (1)-(4)."""
 
-    rho: float = quantity("kg/m^3", "rho", "paper Sec. 5")
-    bulk_modulus: float = quantity("Pa", "E_5", "paper Sec. 5")
-    supply_pressure: float = quantity("Pa", "p_s", "assumption: 210 bar servo supply (NOTES.md)")
+    # hydraulic fluids are 800..1200 kg/m^3 (mineral oil, water glycol, phosphate ester)
+    rho: float = quantity("kg/m^3", "rho", "paper Sec. 5", plausible=("100 kg/m^3", "10000 kg/m^3"))
+    # effective oil bulk modulus: ~0.1 GPa with much entrained air to ~2 GPa (water 2.2 GPa)
+    bulk_modulus: float = quantity("Pa", "E_5", "paper Sec. 5", plausible=("10 MPa", "10 GPa"))
+    # industrial hydraulics run 50..350 bar, a few presses up to 700 bar
+    supply_pressure: float = quantity(
+        "Pa",
+        "p_s",
+        "assumption: 210 bar servo supply (NOTES.md)",
+        plausible=("10 bar", "1000 bar"),
+    )
+    # return lines hold 0..10 bar of back pressure
     tank_pressure: float = quantity(
-        "Pa", "p_0", "paper Sec. 3 (p_0 = 0)", check=NONNEGATIVE, default=0.0
+        "Pa",
+        "p_0",
+        "paper Sec. 3 (p_0 = 0)",
+        check=NONNEGATIVE,
+        default=0.0,
+        plausible=("0 bar", "100 bar"),
     )
 
 
@@ -39,36 +61,86 @@ class FluidParams:
 class ValveParams:
     """Servo valve, eqs. (1)-(2), with the spool limits and dynamics the paper omits."""
 
-    discharge_coefficient: float = quantity("", "C_d", "paper Sec. 5", check=FRACTION)
-    w1: float = quantity("m", "w_1 = w_2", "paper Sec. 5")
-    w3: float = quantity("m", "w_3 = w_4", "paper Sec. 5")
-    spool_limit: float = quantity("m", "x_v,max", "assumption: +/-4 mm spool stroke (NOTES.md)")
+    # sharp-edged spool orifices have 0.6..0.7
+    discharge_coefficient: float = quantity(
+        "", "C_d", "paper Sec. 5", check=FRACTION, plausible=("0.1", "1")
+    )
+    # area gradients: full-periphery ports of 2..50 mm spools are pi d = 6..160 mm
+    w1: float = quantity("m", "w_1 = w_2", "paper Sec. 5", plausible=("0.1 mm", "1 m"))
+    w3: float = quantity("m", "w_3 = w_4", "paper Sec. 5", plausible=("0.1 mm", "1 m"))
+    # spool strokes of servo and proportional valves are 0.2..10 mm
+    spool_limit: float = quantity(
+        "m",
+        "x_v,max",
+        "assumption: +/-4 mm spool stroke (NOTES.md)",
+        plausible=("0.05 mm", "50 mm"),
+    )
     spool_model: SpoolModel = "second_order"
-    spool_bandwidth: float = quantity("Hz", "f_v", "assumption: 100 Hz servo valve (NOTES.md)")
-    spool_damping: float = quantity("", "zeta_v", "assumption: damping 0.8 (NOTES.md)")
+    # valve bandwidths: 10 Hz (large proportional valves) .. 500 Hz (high-response servo valves)
+    spool_bandwidth: float = quantity(
+        "Hz", "f_v", "assumption: 100 Hz servo valve (NOTES.md)", plausible=("1 Hz", "5 kHz")
+    )
+    # spool damping ratios are 0.3..1.5
+    spool_damping: float = quantity(
+        "", "zeta_v", "assumption: damping 0.8 (NOTES.md)", plausible=("0.05", "10")
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
 class CylinderParams:
     """Asymmetric cylinder and its load, eqs. (3)-(5)."""
 
-    A6: float = quantity("m^2", "A_6", "paper Sec. 5")
-    A7: float = quantity("m^2", "A_7", "paper Sec. 5")
-    V01: float = quantity("m^3", "V_01", "paper Sec. 5")
+    # piston and annulus areas: ISO 3320 bores of 25..320 mm are 4.9 cm^2 .. 0.08 m^2
+    A6: float = quantity("m^2", "A_6", "paper Sec. 5", plausible=("0.1 cm^2", "1 m^2"))
+    A7: float = quantity("m^2", "A_7", "paper Sec. 5", plausible=("0.1 cm^2", "1 m^2"))
+    # chamber and line volumes: 0.01..100 l (the paper's 11 l and 59 l)
+    V01: float = quantity("m^3", "V_01", "paper Sec. 5", plausible=("0.1 cm^3", "1 m^3"))
     V02: float = quantity(
-        "m^3", "V_02", "paper Sec. 5 as printed (5.893e-3 likely intended, NOTES.md)"
+        "m^3",
+        "V_02",
+        "paper Sec. 5 as printed (5.893e-3 likely intended, NOTES.md)",
+        plausible=("0.1 cm^3", "1 m^3"),
     )
-    Ci: float = quantity("m^3/(s*Pa)", "C_i", "paper Sec. 5", check=NONNEGATIVE)
-    Ce: float = quantity("m^3/(s*Pa)", "C_e", "paper Sec. 5", check=NONNEGATIVE)
-    k_f: float = quantity("N*s/m", "k_f", "paper Sec. 5", check=NONNEGATIVE)
-    M_a: float = quantity("kg", "M_a", "assumption: 1000 kg moving mass (NOTES.md)")
+    # leakage coefficients are 1e-14..1e-11 m^3/(s Pa); 1e-10 leaks 60 l/min at 100 bar
+    Ci: float = quantity(
+        "m^3/(s*Pa)",
+        "C_i",
+        "paper Sec. 5",
+        check=NONNEGATIVE,
+        plausible=("0 m^3/(s*Pa)", "1e-10 m^3/(s*Pa)"),
+    )
+    Ce: float = quantity(
+        "m^3/(s*Pa)",
+        "C_e",
+        "paper Sec. 5",
+        check=NONNEGATIVE,
+        plausible=("0 m^3/(s*Pa)", "1e-10 m^3/(s*Pa)"),
+    )
+    # viscous friction of cylinders is 1e2..1e5 N s/m
+    k_f: float = quantity(
+        "N*s/m", "k_f", "paper Sec. 5", check=NONNEGATIVE, plausible=("0 N*s/m", "1e6 N*s/m")
+    )
+    # a leg's share of a platform that moves tonnes (NOTES.md tests 200..3000 kg)
+    M_a: float = quantity(
+        "kg", "M_a", "assumption: 1000 kg moving mass (NOTES.md)", plausible=("10 kg", "100 t")
+    )
     volume_model: VolumeModel = "constant"
-    stroke: float = quantity("m", "L", "assumption: stroke for volume_model = 'stroke'")
+    # cylinder strokes are 0.05..6 m
+    stroke: float = quantity(
+        "m", "L", "assumption: stroke for volume_model = 'stroke'", plausible=("1 cm", "20 m")
+    )
+    # dead volumes: fittings and end-cap volumes, 0.01..10 l
     dead_volume_1: float = quantity(
-        "m^3", "V_d1", "assumption: dead volume of chamber 1 at full retraction"
+        "m^3",
+        "V_d1",
+        "assumption: dead volume of chamber 1 at full retraction",
+        plausible=("0.1 cm^3", "1 m^3"),
     )
     dead_volume_2: float = quantity(
-        "m^3", "V_d2", "assumption: dead volume of chamber 2 at full extension"
+        "m^3",
+        "V_d2",
+        "assumption: dead volume of chamber 2 at full extension",
+        plausible=("0.1 cm^3", "1 m^3"),
     )
 
     def validate(self) -> None:
@@ -83,26 +155,41 @@ class CylinderParams:
 class HoseParams:
     """Flexible hoses of eqs. (3)-(4); Section 4 neglects them (lengths 0)."""
 
+    # hose lengths are 0..10 m between valve and cylinder; 0 neglects them
     l9: float = quantity(
-        "m", "l_9", "assumption: hoses neglected (paper Sec. 4)", check=NONNEGATIVE
+        "m",
+        "l_9",
+        "assumption: hoses neglected (paper Sec. 4)",
+        check=NONNEGATIVE,
+        plausible=("0 m", "100 m"),
     )
     l10: float = quantity(
-        "m", "l_10", "assumption: hoses neglected (paper Sec. 4)", check=NONNEGATIVE
+        "m",
+        "l_10",
+        "assumption: hoses neglected (paper Sec. 4)",
+        check=NONNEGATIVE,
+        plausible=("0 m", "100 m"),
     )
-    D1: float = quantity("m", "D_1", "assumption: 12.7 mm hose bore")
-    h3: float = quantity("m", "h_3", "assumption: 4 mm hose wall")
-    E6: float = quantity("Pa", "E_6", "assumption: hose wall modulus")
+    # hydraulic hose bores are DN4..DN51 (4..51 mm)
+    D1: float = quantity("m", "D_1", "assumption: 12.7 mm hose bore", plausible=("1 mm", "0.5 m"))
+    # hose walls are 2..15 mm
+    h3: float = quantity("m", "h_3", "assumption: 4 mm hose wall", plausible=("0.1 mm", "100 mm"))
+    # effective wall moduli: braided rubber hose ~0.1..5 GPa, steel pipe 210 GPa
+    E6: float = quantity(
+        "Pa", "E_6", "assumption: hose wall modulus", plausible=("10 MPa", "500 GPa")
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
 class GeometryParams:
     """Manipulator geometry of Section 2."""
 
-    l1: float = quantity("m", "l_1", "paper Sec. 5")
-    l2: float = quantity("m", "l_2", "paper Sec. 5")
-    l3: float = quantity("m", "l_3", "paper Sec. 5")
-    l4: float = quantity("m", "l_4", "paper Sec. 5")
-    h: float = quantity("m", "h", "paper Sec. 5")
+    # platform and base rectangles, height: manipulators of 0.5..10 m (the paper's 1.8..4.7 m)
+    l1: float = quantity("m", "l_1", "paper Sec. 5", plausible=("10 cm", "50 m"))
+    l2: float = quantity("m", "l_2", "paper Sec. 5", plausible=("10 cm", "50 m"))
+    l3: float = quantity("m", "l_3", "paper Sec. 5", plausible=("10 cm", "50 m"))
+    l4: float = quantity("m", "l_4", "paper Sec. 5", plausible=("10 cm", "50 m"))
+    h: float = quantity("m", "h", "paper Sec. 5", plausible=("10 cm", "50 m"))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -185,23 +272,24 @@ def load_rig(path: str | Path | None = None) -> RigParams:
     return load_dataclass(RigParams, data, where)
 
 
-def describe(rig: RigParams) -> list[tuple[str, str, float, str, str]]:
-    """Rows ``(key, symbol, value, unit, source)`` of every quantity, for docs and ``hil rig``."""
-    rows: list[tuple[str, str, float, str, str]] = []
+def describe(rig: RigParams) -> list[tuple[str, str, float, str, str, Plausible | None]]:
+    """Rows ``(key, symbol, value, unit, source, plausible)`` of every quantity, for docs and
+    ``hil rig``; ``plausible`` is the declared range ``(low, high)`` (quantities with units)."""
+    rows: list[tuple[str, str, float, str, str, Plausible | None]] = []
     for section in dataclasses.fields(rig):
         obj = getattr(rig, section.name)
         if not dataclasses.is_dataclass(obj):
             continue
         for f in dataclasses.fields(obj):
             if "unit" in f.metadata:
-                src = f.metadata["source"]
                 rows.append(
                     (
                         f"{section.name}.{f.name}",
                         f.metadata["symbol"],
                         getattr(obj, f.name),
                         f.metadata["unit"],
-                        src,
+                        f.metadata["source"],
+                        plausible_range(f),
                     )
                 )
     return rows

@@ -38,13 +38,30 @@ class BusesSection:
 class LoopSection:
     """The control loop."""
 
-    rate: float = quantity("Hz", "f_s", "docs/can.md: 500 Hz fits two classic buses", default=500.0)
-    mode: TimingMode = "realtime"
-    lockstep_timeout: float = quantity(
-        "s", "-", "wall-clock wait for the peer in lockstep before stepping on", default=2.0
+    # the range `validate` enforces (also on --rate); here it gives the unit hint ("0.5 Hz")
+    rate: float = quantity(
+        "Hz",
+        "f_s",
+        "docs/can.md: 500 Hz fits two classic buses",
+        default=500.0,
+        plausible=("1 Hz", "10 kHz"),
     )
+    mode: TimingMode = "realtime"
+    # a peer's step takes microseconds to seconds (slow VMs: tens of ms); an hour is no wait
+    lockstep_timeout: float = quantity(
+        "s",
+        "-",
+        "wall-clock wait for the peer in lockstep before stepping on",
+        default=2.0,
+        plausible=("1 ms", "1 h"),
+    )
+    # a peer started by hand may take minutes to appear
     lockstep_start_timeout: float = quantity(
-        "s", "-", "lockstep: wall-clock wait for a peer never heard yet (start-up)", default=60.0
+        "s",
+        "-",
+        "lockstep: wall-clock wait for a peer never heard yet (start-up)",
+        default=60.0,
+        plausible=("1 ms", "1 d"),
     )
     transport_delay: int = 1
 
@@ -65,11 +82,22 @@ class LoopSection:
 class TimeoutSection:
     """Timeouts of the checks (multiples of a message's cycle time, or absolute)."""
 
-    sensor_timeout: float = quantity("s", "-", "frames older than this are stale", default=0.005)
-    valve_watchdog: float = quantity(
-        "s", "-", "valve nulls its spool without a valid command", default=0.010
+    # a few loop periods (0.1..100 ms at 10 kHz..10 Hz): a reading 1 s old is no measurement
+    sensor_timeout: float = quantity(
+        "s", "-", "frames older than this are stale", default=0.005, plausible=("0.1 ms", "1 s")
     )
-    heartbeat_timeout: float = quantity("s", "-", "controller heartbeat lost", default=0.050)
+    # as sensor_timeout: the valve commands come every loop period
+    valve_watchdog: float = quantity(
+        "s",
+        "-",
+        "valve nulls its spool without a valid command",
+        default=0.010,
+        plausible=("0.1 ms", "1 s"),
+    )
+    # a few heartbeat periods (10 ms in the shipped DBC)
+    heartbeat_timeout: float = quantity(
+        "s", "-", "controller heartbeat lost", default=0.050, plausible=("1 ms", "10 s")
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -111,17 +139,45 @@ class Limits:
     of ``VALVE_CMD_i.SpoolSetpoint``.
     """
 
+    # cylinder ends from mid-stroke: as the rig's cylinder.stroke (at most 20 m)
     stroke_min: float = quantity(
-        "m", "y_min", "assumption: end of the 4.4 m stroke", check=_ANY, default=-2.2
+        "m",
+        "y_min",
+        "assumption: end of the 4.4 m stroke",
+        check=_ANY,
+        default=-2.2,
+        plausible=("-20 m", "20 m"),
     )
     stroke_max: float = quantity(
-        "m", "y_max", "assumption: end of the 4.4 m stroke", check=_ANY, default=2.2
+        "m",
+        "y_max",
+        "assumption: end of the 4.4 m stroke",
+        check=_ANY,
+        default=2.2,
+        plausible=("-20 m", "20 m"),
     )
+    # a few cm; `validate` checks it leaves a soft window
     stroke_margin: float = quantity(
-        "m", "-", "soft limits sit this far inside the stroke", check=NONNEGATIVE, default=0.05
+        "m",
+        "-",
+        "soft limits sit this far inside the stroke",
+        check=NONNEGATIVE,
+        default=0.05,
+        plausible=("0 m", "10 m"),
     )
-    velocity_max: float = quantity("m/s", "-", "largest allowed |ydot|", default=2.5)
-    pressure_max: float = quantity("Pa", "-", "largest allowed p1, p2 (p_s + 10 %)", default=23e6)
+    # hydraulic cylinders move at most a few m/s
+    velocity_max: float = quantity(
+        "m/s", "-", "largest allowed |ydot|", default=2.5, plausible=("1 mm/s", "50 m/s")
+    )
+    # as fluid.supply_pressure's range, with the margin above p_s
+    pressure_max: float = quantity(
+        "Pa",
+        "-",
+        "largest allowed p1, p2 (p_s + 10 %)",
+        default=23e6,
+        plausible=("10 bar", "2000 bar"),
+    )
+    # no plausible range: `validate` bounds it to (0, 100] %
     spool_max: float = quantity(
         "percent", "-", "command saturation, % of x_v,max (at most 100)", default=100.0
     )
@@ -137,17 +193,21 @@ class Limits:
         check=NONNEGATIVE,
         default=10.0,
     )
+    # a few loop periods to a few seconds
     stuck_time: float = quantity(
         "s",
         "-",
         "a displacement reading frozen this long while it says the leg moves",
         default=0.05,
+        plausible=("1 ms", "10 s"),
     )
+    # a few resolution steps of the position signal (1 um in the shipped DBC)
     stuck_motion: float = quantity(
         "m",
         "-",
         "... by at least this much over stuck_time (|velocity| x stuck_time)",
         default=5e-6,
+        plausible=("0.01 um", "10 mm"),
     )
 
     def validate(self) -> None:

@@ -1,13 +1,18 @@
-"""Tests of the node configuration: defaults, a full file, one-line errors naming the key."""
+"""Tests of the node configuration: defaults, a full file, plausible ranges, one-line errors
+naming the key."""
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from hil.errors import ConfigError
 from hil.nodeconfig import NodeConfig, load_node_config, with_changes
+from hil.units import load_dataclass, merge, plausible_range, plausible_si
 
 
 def test_defaults_are_the_documented_decision() -> None:
@@ -64,3 +69,112 @@ def test_with_changes_overrides_sections() -> None:
     assert cfg.loop.mode == "lockstep"
     assert cfg.loop.rate == 500.0
     assert cfg.rig == "my.toml"
+
+
+# -- plausible ranges ----------------------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = sorted([*ROOT.glob("deploy/*.toml"), *ROOT.glob("tests/vcan/files/*.toml")])
+
+
+def _ranged_fields() -> list[tuple[str, dataclasses.Field[Any]]]:
+    """``(section.name, field)`` of every node-configuration quantity with a plausible range."""
+    out: list[tuple[str, dataclasses.Field[Any]]] = []
+    for section, cls in typing.get_type_hints(NodeConfig).items():
+        if dataclasses.is_dataclass(cls):
+            out.extend(
+                (f"{section}.{f.name}", f) for f in dataclasses.fields(cls) if plausible_range(f)
+            )
+    return out
+
+
+RANGED = dict(_ranged_fields())
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_shipped_files_load(path: Path) -> None:
+    load_node_config(path)
+
+
+def test_shipped_files_found() -> None:
+    assert {p.name for p in SHIPPED} >= {"rig-2ch-socketcan.toml", "rig-pcan.toml"}
+
+
+def test_timing_values_have_ranges_and_the_defaults_lie_inside() -> None:
+    cfg = NodeConfig()
+    for key in (
+        "loop.rate",
+        "loop.lockstep_timeout",
+        "timeouts.sensor_timeout",
+        "timeouts.valve_watchdog",
+        "timeouts.heartbeat_timeout",
+        "limits.velocity_max",
+        "limits.pressure_max",
+    ):
+        assert key in RANGED, key
+    for key, f in RANGED.items():
+        section, name = key.split(".")
+        lo, hi = plausible_si(plausible_range(f), f.metadata["unit"])
+        assert lo <= getattr(getattr(cfg, section), name) <= hi, key
+
+
+#: Other values the cross-section rules need at a range's ends (overrun window within the
+#: rate, a non-empty soft stroke window).
+_COMPANIONS: dict[str, dict[str, dict[str, Any]]] = {
+    "loop.rate": {"limits": {"overrun_window": 0.0}},
+    "limits.stroke_min": {"limits": {"stroke_max": 20.0, "stroke_margin": 0.0}},
+    "limits.stroke_max": {"limits": {"stroke_min": -20.0, "stroke_margin": 0.0}},
+    "limits.stroke_margin": {"limits": {"stroke_min": -20.0, "stroke_max": 20.0}},
+}
+
+
+@pytest.mark.parametrize("key", sorted(RANGED))
+def test_range_accepts_just_inside_and_rejects_just_outside(key: str) -> None:
+    f = RANGED[key]
+    section, name = key.split(".")
+    unit, text = f.metadata["unit"], f.metadata["plausible"]
+    lo, hi = plausible_si(text, unit)
+    for inside in (lo + 1e-6 * abs(lo) if lo else 0.0, hi - 1e-6 * abs(hi)):
+        data = merge({section: {name: inside}}, _COMPANIONS.get(key, {}))
+        cfg = load_dataclass(NodeConfig, data, "node.toml")
+        assert getattr(getattr(cfg, section), name) == pytest.approx(inside)
+    outside = [
+        v for v in (hi + 0.01 * abs(hi), lo - 0.01 * abs(lo)) if v and f.metadata["check"](v)
+    ]
+    assert outside, key
+    for value in outside:
+        raw = f"{value!r} {unit}"
+        with pytest.raises(ConfigError) as exc:
+            load_dataclass(NodeConfig, {section: {name: raw}}, "node.toml")
+        message = str(exc.value)
+        expected = f"node.toml.{key} = {raw} is outside the plausible range {text[0]} .. {text[1]}"
+        assert message.startswith(expected), message
+        assert "\n" not in message
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (
+            '[timeouts]\nsensor_timeout = "5 s"\n',
+            "node.toml.timeouts.sensor_timeout = 5 s is outside the plausible range "
+            "0.1 ms .. 1 s (units: did you mean ms?)",
+        ),
+        (
+            "[timeouts]\nheartbeat_timeout = 50\n",
+            "node.toml.timeouts.heartbeat_timeout = 50 s is outside the plausible range "
+            "1 ms .. 10 s (units: a bare number is in s; did you mean ms?)",
+        ),
+        (
+            '[limits]\npressure_max = "230 Pa"\n',
+            "node.toml.limits.pressure_max = 230 Pa is outside the plausible range "
+            "10 bar .. 2000 bar (units: did you mean bar?)",
+        ),
+    ],
+)
+def test_unit_slips_in_a_node_file(tmp_path: Path, text: str, expected: str) -> None:
+    p = tmp_path / "node.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        load_node_config(p)
+    assert str(exc.value) == expected
