@@ -21,6 +21,8 @@ from hil.errors import LogFileError
 from hil.logs.progress import Progress
 
 if TYPE_CHECKING:
+    import can
+
     from hil.logs.dbcs import FrameDecoder
     from hil.logs.export import VectorFormat
     from hil.logs.reader import LogFile
@@ -365,14 +367,32 @@ def _run_plot(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- replay
 def _add_replay(cmds: _Sub) -> None:
-    p = cmds.add_parser("replay", help="send the recorded frames on a bus at their timing")
+    p = cmds.add_parser(
+        "replay",
+        help="send the recorded frames at their timing, on one bus or each bus on its own",
+    )
     p.add_argument("file", metavar="FILE", help="MCAP log")
-    p.add_argument("--bus", required=True, metavar="CHANNEL", help="destination channel (vcan0)")
+    p.add_argument(
+        "--bus",
+        required=True,
+        action="append",
+        metavar="[BUS=]CHANNEL",
+        help="destination: CHANNEL (e.g. vcan0) for every frame, or BUS=CHANNEL (repeatable) "
+        "to send each recorded bus to its own channel (frames of a bus without one are "
+        "not sent)",
+    )
     p.add_argument(
         "--interface",
         default="socketcan",
         choices=("socketcan", "virtual"),
         help="python-can interface of the destination (default socketcan)",
+    )
+    p.add_argument(
+        "--direction",
+        default="both",
+        choices=("tx", "rx", "both"),
+        help="only the frames the logging node sent (tx, e.g. to stand in for the "
+        "controller with a controller log) or received (rx); default both",
     )
     p.add_argument(
         "--speed",
@@ -391,30 +411,55 @@ def _add_replay(cmds: _Sub) -> None:
 
 def _run_replay(args: argparse.Namespace) -> int:
     from hil.logs.reader import open_log, with_progress
-    from hil.logs.replay import open_bus, replay
+    from hil.logs.replay import open_bus, open_buses, parse_bus_args, replay_buses
+    from hil.logs.schemas import frame_topic_bus
 
+    dest = parse_bus_args(args.bus)
     with open_log(args.file) as log:
         _known_buses(log, args.source, "--source")
-        prog = _progress(args, "replay", log.count(log.frame_topics()))
-        frames = (m for _b, m in log.frames(args.source))
-        with open_bus(args.bus, args.interface) as bus:
-            report = replay(
-                with_progress(frames, prog, every=256),
-                bus,
+        if isinstance(dest, dict):
+            _known_buses(log, list(dest), "--bus")
+        prog = _progress(args, "replay", _frame_count(log, args.source))
+        frames = with_progress(log.frames(args.source), prog, every=256)
+        with contextlib.ExitStack() as stack:
+            if isinstance(dest, dict):
+                routes: can.BusABC | dict[str, can.BusABC] = open_buses(dest, args.interface, stack)
+                labels = dest
+            else:
+                routes = stack.enter_context(open_bus(dest, args.interface))
+                names = (frame_topic_bus(t) for t in log.frame_topics())
+                labels = {b: dest for b in names if b is not None}
+            report = replay_buses(
+                frames,
+                routes,
                 speed=args.speed,
                 error_frames=args.error_frames,
+                direction=args.direction,
+                channels=labels,
             )
         prog.done()
-    figures = {"sent": report.sent, "skipped": report.skipped, "max_late_s": report.max_late_s}
-    _print(
-        args,
-        figures,
-        lambda: (
-            f"sent {report.sent} frames ({report.skipped} error frames skipped), "
-            f"max lateness {report.max_late_s * 1e3:.3g} ms"
-        ),
-    )
+    figures = report.as_dict()
+    _print(args, figures, lambda: _format_replay(figures))
     return 0
+
+
+def _format_replay(d: dict[str, Any]) -> str:
+    lines = [
+        f"sent {d['sent']} frames ({d['skipped']} error frames skipped), "
+        f"max lateness {d['max_late_s'] * 1e3:.3g} ms"
+    ]
+    other = "rx" if d["direction"] == "tx" else "tx"
+    for name, b in d["buses"].items():
+        if b["channel"] is None:
+            lines.append(f"  {name}: {b['unmapped']} frames not sent (no --bus {name}=CHANNEL)")
+            continue
+        parts = [f"  {name} -> {b['channel']}: sent {b['sent']}"]
+        if b["other_direction"]:
+            parts.append(f"{b['other_direction']} {other} frames left out (--direction)")
+        if b["error_frames"]:
+            parts.append(f"{b['error_frames']} error frames skipped")
+        lines.append(", ".join(parts))
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------- recover

@@ -1,27 +1,86 @@
-"""``hil log replay``: put recorded frames back on a bus at their recorded timing.
+"""``hil log replay``: put recorded frames back on one bus, or each recorded bus on its own.
 
-Frame ``i`` is sent at ``start + (t_i - t_0) / speed`` on the monotonic clock (a fixed
-schedule, so delays do not accumulate); the clock and sleep are injectable for tests.
+Frame ``i`` is sent at ``start + (t_i - t_0) / speed`` on the monotonic clock, ``t_0`` being
+the first frame sent and ``start`` the moment it is: one fixed schedule for every
+destination, in log order across buses (so delays do not accumulate and the buses keep their
+interleaving); the clock and sleep are injectable for tests. Frames can be limited to one
+direction of the logging node (``tx``: what it sent, e.g. to stand in for the controller
+with a controller log; ``rx``: what it received), taken from the record's ``dir``
+(``msg.is_rx``).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Mapping
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from typing import Any, Final, Literal
 
 import can
 
 from hil.errors import BusError, LogFileError
 
+Direction = Literal["tx", "rx", "both"]
+DIRECTIONS: Final = ("tx", "rx", "both")
+
+
+@dataclass
+class BusReplay:
+    """What happened to the frames of one recorded bus.
+
+    ``channel`` is the destination (None: not mapped, every frame counted in ``unmapped``);
+    ``other_direction`` counts the frames left out by the direction filter and
+    ``error_frames`` the error frames not sent (without ``error_frames=True``).
+    """
+
+    channel: str | None = None
+    sent: int = 0
+    unmapped: int = 0
+    other_direction: int = 0
+    error_frames: int = 0
+
 
 @dataclass
 class ReplayReport:
-    """What `replay` sent."""
+    """What `replay` / `replay_buses` sent; ``skipped`` counts the error frames not sent."""
 
     sent: int = 0
     skipped: int = 0
     max_late_s: float = 0.0
+    direction: Direction = "both"
+    buses: dict[str, BusReplay] = field(default_factory=dict)
+
+    @property
+    def unmapped(self) -> int:
+        """Frames of recorded buses without a destination."""
+        return sum(b.unmapped for b in self.buses.values())
+
+    @property
+    def other_direction(self) -> int:
+        """Frames left out by the direction filter."""
+        return sum(b.other_direction for b in self.buses.values())
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON figures (``max_late_s`` in seconds)."""
+        return {
+            "sent": self.sent,
+            "skipped": self.skipped,
+            "unmapped": self.unmapped,
+            "other_direction": self.other_direction,
+            "direction": self.direction,
+            "max_late_s": self.max_late_s,
+            "buses": {
+                name: {
+                    "channel": b.channel,
+                    "sent": b.sent,
+                    "unmapped": b.unmapped,
+                    "other_direction": b.other_direction,
+                    "error_frames": b.error_frames,
+                }
+                for name, b in self.buses.items()
+            },
+        }
 
 
 def replay(
@@ -30,42 +89,106 @@ def replay(
     *,
     speed: float = 1.0,
     error_frames: bool = False,
+    direction: Direction = "both",
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
 ) -> ReplayReport:
     """Send ``frames`` (``timestamp`` in seconds) on ``bus`` at their timing scaled by ``speed``.
 
+    Every frame goes to ``bus`` whatever its ``channel``; the report's per-bus counts are by
+    ``msg.channel`` (the recorded bus of `LogFile.frames`). See `replay_buses`.
+    """
+    pairs = ((str(m.channel) if m.channel is not None else "", m) for m in frames)
+    return replay_buses(
+        pairs,
+        bus,
+        speed=speed,
+        error_frames=error_frames,
+        direction=direction,
+        clock=clock,
+        sleep=sleep,
+    )
+
+
+def replay_buses(
+    frames: Iterable[tuple[str, can.Message]],
+    routes: can.BusABC | Mapping[str, can.BusABC],
+    *,
+    speed: float = 1.0,
+    error_frames: bool = False,
+    direction: Direction = "both",
+    clock: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+    channels: Mapping[str, str] | None = None,
+) -> ReplayReport:
+    """Send recorded ``(bus, frame)`` pairs, each to its bus's destination, on one schedule.
+
     Parameters
     ----------
-    frames : iterable of can.Message
-        In timestamp order.
-    bus : can.BusABC
-        Destination.
+    frames : iterable of (str, can.Message)
+        Recorded bus name and frame (``timestamp`` [s]), in log order across buses.
+    routes : can.BusABC or mapping of str to can.BusABC
+        One destination for every frame, or one per recorded bus (several buses may share a
+        destination); the frames of a bus not in the mapping are counted, not sent.
     speed : float
         Time scale (2 = twice as fast); ``inf`` sends as fast as possible.
     error_frames : bool
         Also send error frames (skipped by default).
+    direction : {"both", "tx", "rx"}
+        Only the frames the logging node sent (``tx``) or received (``rx``).
     clock, sleep : callable
         Monotonic clock [s] and sleep [s].
+    channels : mapping of str to str, optional
+        Destination name per recorded bus, for the report (default: the bus's
+        ``channel_info``).
 
     Raises
     ------
     LogFileError
-        ``speed`` is not positive.
+        ``speed`` is not positive, or ``direction`` is none of tx, rx, both.
     BusError
-        The bus refuses a frame.
+        A destination refuses a frame.
     """
     if not speed > 0:
         raise LogFileError(f"replay: speed must be > 0, got {speed}")
-    report = ReplayReport()
+    if direction not in DIRECTIONS:
+        raise LogFileError(f"replay: direction must be tx, rx or both, got {direction!r}")
+    single: can.BusABC | None
+    mapping: Mapping[str, can.BusABC]
+    if isinstance(routes, can.BusABC):
+        single, mapping = routes, {}
+    else:
+        single, mapping = None, routes
+    report = ReplayReport(direction=direction)
+
+    def counts_of(name: str, dst: can.BusABC | None) -> BusReplay:
+        counts = report.buses.get(name)
+        if counts is None:
+            label = (channels or {}).get(name)
+            if label is None and dst is not None:
+                label = str(dst.channel_info)
+            counts = report.buses[name] = BusReplay(channel=label)
+        return counts
+
+    for name, mapped in mapping.items():  # mapped buses are reported even without frames
+        counts_of(name, mapped)
     t_first: float | None = None
-    start = clock()
-    for msg in frames:
+    start = 0.0
+    for name, msg in frames:
+        dst = single if single is not None else mapping.get(name)
+        counts = counts_of(name, dst)
+        if dst is None:
+            counts.unmapped += 1
+            continue
+        if (direction == "tx" and msg.is_rx) or (direction == "rx" and not msg.is_rx):
+            counts.other_direction += 1
+            continue
         if msg.is_error_frame and not error_frames:
+            counts.error_frames += 1
             report.skipped += 1
             continue
-        if t_first is None:
-            t_first = msg.timestamp
+        if t_first is None:  # the schedule starts when the first frame to send is found
+            t_first, start = msg.timestamp, clock()
         due = start + (msg.timestamp - t_first) / speed
         wait = due - clock()
         if wait > 0:
@@ -85,11 +208,57 @@ def replay(
             check=False,
         )
         try:
-            bus.send(out)
+            dst.send(out)
         except can.CanError as err:
-            raise BusError(f"replay: cannot send frame 0x{msg.arbitration_id:X}: {err}") from err
+            raise BusError(
+                f"replay: cannot send frame 0x{msg.arbitration_id:X} of bus {name} "
+                f"to {counts.channel}: {err}"
+            ) from err
+        counts.sent += 1
         report.sent += 1
     return report
+
+
+def parse_bus_args(specs: Iterable[str]) -> str | dict[str, str]:
+    """``--bus`` arguments: one ``CHANNEL`` (every frame there) or ``BUS=CHANNEL`` pairs.
+
+    Returns
+    -------
+    str or dict of str to str
+        The one channel, or the destination channel of each recorded bus.
+
+    Raises
+    ------
+    LogFileError
+        No argument, both forms, two plain channels, an empty part or a bus given twice.
+    """
+    specs = list(specs)
+    if not specs:
+        raise LogFileError("--bus: give CHANNEL, or BUS=CHANNEL for each recorded bus")
+    pairs = [s.partition("=") for s in specs]
+    mapped = [sep for _b, sep, _c in pairs if sep]
+    if mapped and len(mapped) != len(specs):
+        raise LogFileError(
+            f"--bus {' '.join(specs)}: either one CHANNEL for every frame or BUS=CHANNEL "
+            "for each bus, not both"
+        )
+    if not mapped:
+        if len(specs) > 1:
+            raise LogFileError(
+                f"--bus {' '.join(specs)}: one CHANNEL only; to send each recorded bus to "
+                "its own channel give BUS=CHANNEL"
+            )
+        if not specs[0].strip():
+            raise LogFileError("--bus: empty channel")
+        return specs[0]
+    out: dict[str, str] = {}
+    for spec, (bus, _sep, channel) in zip(specs, pairs, strict=True):
+        if not bus or not channel:
+            raise LogFileError(f"--bus {spec}: expected BUS=CHANNEL, e.g. valves=vcan0")
+        if bus in out:
+            raise LogFileError(f"--bus {spec}: bus {bus} given twice")
+        out[bus] = channel
+    return out
 
 
 def open_bus(channel: str, interface: str) -> can.BusABC:
@@ -98,3 +267,21 @@ def open_bus(channel: str, interface: str) -> can.BusABC:
         return can.Bus(channel=channel, interface=interface)
     except (can.CanError, OSError, ValueError, ImportError) as err:
         raise BusError(f"cannot open CAN bus {interface}:{channel}: {err}") from err
+
+
+def open_buses(
+    channels: Mapping[str, str], interface: str, stack: ExitStack
+) -> dict[str, can.BusABC]:
+    """One python-can bus per distinct channel of ``channels`` (recorded bus -> channel).
+
+    The buses are shut down when ``stack`` closes (also when opening a later one fails).
+
+    Returns
+    -------
+    dict of str to can.BusABC
+        The destination of each recorded bus.
+    """
+    opened: dict[str, can.BusABC] = {}
+    for channel in dict.fromkeys(channels.values()):
+        opened[channel] = stack.enter_context(open_bus(channel, interface))
+    return {bus: opened[channel] for bus, channel in channels.items()}
