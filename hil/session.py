@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gc
 import json
+import math
 import sys
 import threading
 import time
@@ -27,7 +28,7 @@ from hil.can.database import consumed_ids, load_bus, shipped_files
 from hil.can.membus import MemoryNetwork
 from hil.config import DEFAULT_RIG, RigParams, default_rig_bytes, load_rig
 from hil.nodeconfig import ROLES, NodeConfig, with_changes
-from hil.runtime.clock import MonotonicClock
+from hil.runtime.clock import Clock, MonotonicClock
 from hil.runtime.loop import LoopStats, close_all, drain, run_lockstep, run_realtime, wait_for
 from hil.runtime.ratekeeper import Ratekeeper
 from hil.runtime.realtime import RealtimeSettings, apply_realtime
@@ -315,13 +316,13 @@ def _shared_realtime(
     share is timed separately (``controller_cycle_us``). Separate processes (``hil run --bus
     vcan0``) each keep their own loop.
 
-    Missed deadlines are caught up, not skipped: the emulated rig shares this loop, so a stall
-    of the process also stalls its sensors, and skipping would leave out their frames for the
-    stalled periods; the controller would then see a sensor timeout no rig produced (its
-    debounce needs 3 frames, where two processes find the queued ones). Overruns are still
-    counted and budgeted by the safety supervisor.
+    Missed deadlines are caught up, not skipped (`shared_ratekeeper`): the emulated rig shares
+    this loop, so a stall of the process also stalls its sensors, and skipping would leave out
+    their frames for the stalled periods; the controller would then see a sensor timeout no
+    rig produced (its debounce needs 3 frames, where two processes find the queued ones).
+    Overruns are still counted (one per stall) and budgeted by the safety supervisor.
     """
-    rk = Ratekeeper(period_ns, MonotonicClock(), catch_up=True)
+    rk = shared_ratekeeper(period_ns, MonotonicClock())
     ctl_cycle = TimingStats()
     gc_was_enabled = gc.isenabled()
     gc.disable()  # no collector pass in the loop (the heap is frozen by the caller)
@@ -330,6 +331,19 @@ def _shared_realtime(
     finally:
         if gc_was_enabled:
             gc.enable()
+
+
+CATCH_UP_S = 0.1
+"""Longest stall the shared real-time loop catches up on (s); this 2-core VM stalls a process
+for 5-60 ms now and then (docs/performance.md). Beyond it the loop skips to the next deadline
+and the controller sees the gap in its sensors' frames."""
+
+
+def shared_ratekeeper(period_ns: int, clock: Clock) -> Ratekeeper:
+    """The Ratekeeper of `_shared_realtime`: catches up on stalls up to `CATCH_UP_S` (at
+    least 10 periods)."""
+    max_behind = max(10, math.ceil(CATCH_UP_S * 1e9 / period_ns))
+    return Ratekeeper(period_ns, clock, catch_up=True, max_behind=max_behind)
 
 
 def serve_both(

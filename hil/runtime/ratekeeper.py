@@ -4,7 +4,8 @@ Deadlines are ``t0 + k * period``: they never drift with the loop's own run time
 finishes after its next deadline is an *overrun*. Missed deadlines are either skipped (the
 schedule jumps to the next future deadline, default: a late controller should not burst) or
 caught up (every deadline is served, back to back, while the loop is less than
-``max_behind`` periods behind).
+``max_behind`` periods behind). Either way one stall is one overrun: the late deadlines a
+catch-up serves back to back count once, as the skip does.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ class Ratekeeper:
         self.lateness = TimingStats()
         self.cycle = TimingStats()
         self._cycle_start_ns: int | None = None
+        self._catching_up = False  # the previous deadline was served late (catch-up only)
 
     def start(self) -> int:
         """Restart the schedule: the first deadline is one period from now (returned, ns)."""
@@ -66,12 +68,18 @@ class Ratekeeper:
         if self._cycle_start_ns is not None:
             self.cycle.record(now - self._cycle_start_ns)
         if now > self.next_ns:
-            self.overruns += 1
+            if not self._catching_up:  # a new stall (the catch-up of one counts once)
+                self.overruns += 1
             behind = (now - self.next_ns) // self.period_ns
             if not self.catch_up or behind >= self.max_behind:
                 missed = behind + 1
                 self.skipped += missed
                 self.next_ns += missed * self.period_ns
+                self._catching_up = False
+            else:
+                self._catching_up = True
+        else:
+            self._catching_up = False
         deadline = self.next_ns
         self.clock.sleep_until(deadline)
         woke = self.clock.now_ns()

@@ -405,3 +405,44 @@ def test_a_nodes_log_has_a_wall_clock_anchor(tmp_path: Path) -> None:
         run = log.metadata()["run"]
     assert before <= int(run["opened_unix_ns"]) <= _time.time_ns()
     assert run["opened_utc"].endswith("Z") and run["node"] == "controller"
+
+
+def test_the_shared_real_time_loop_rides_out_a_host_stall() -> None:
+    """A 60 ms stall of the one-process real-time loop (this VM's worst seen) mid-run: the
+    loop catches up on the missed deadlines (both nodes' cycles back to back), the run ends
+    SAFE, and the stall counts once. Skipping them (the Ratekeeper's old 10-period limit)
+    left the controller with sensor frames 60 ms old: SENSOR_TIMEOUT."""
+    from hil.can.membus import MemoryNetwork
+    from hil.runtime.clock import ManualClock
+    from hil.runtime.stats import TimingStats
+    from hil.session import memory_buses, serve_both, shared_ratekeeper
+
+    duration = 0.5
+    scenario = load_scenario("paper", RIG.n_legs, duration)
+    cfg = with_changes(NodeConfig(), loop={"mode": "realtime"}, scenario={"duration": duration})
+    period = cfg.loop.period_ns
+    for stall_ms, fault in ((60, Fault.NONE), (150, Fault.SENSOR_TIMEOUT)):
+        net = MemoryNetwork()
+        emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+        ctl = ControllerNode(
+            RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG, scenario)
+        )
+        clock = ManualClock()
+        rk = shared_ratekeeper(period, clock)
+        cycles = [0]
+
+        def stall(
+            clock: ManualClock = clock, ms: int = stall_ms, cycles: list[int] = cycles
+        ) -> None:
+            cycles[0] += 1
+            if cycles[0] == 100:  # RUNNING by then
+                clock.advance(ms * 1_000_000)
+
+        try:
+            figures = serve_both(emu, ctl, period, rk, TimingStats(), [stall])
+        finally:
+            close_all([*emu.buses.values(), *ctl.buses.values()])
+        assert ctl.fault is fault, (stall_ms, ctl.fault_detail)
+        assert figures["overruns"] == 1, stall_ms
+        if fault is Fault.NONE:  # beyond CATCH_UP_S the loop skips, as it must
+            assert ctl.mode is Mode.SAFE and figures["skipped_deadlines"] == 0

@@ -45,7 +45,23 @@ def test_overrun_catch_up_serves_every_deadline() -> None:
     served = [rk.wait(), rk.wait(), rk.wait()]
     assert served == [2 * PERIOD, 3 * PERIOD, 4 * PERIOD]
     assert rk.skipped == 0
-    assert rk.overruns >= 1
+    assert rk.overruns == 1  # one stall, however many deadlines it served late
+
+
+def test_each_stall_is_one_overrun_in_both_modes() -> None:
+    """Three stalls of 4 periods each, with time to recover between them: three overruns,
+    whether the missed deadlines are skipped or caught up."""
+    for catch_up in (False, True):
+        clock = ManualClock(0)
+        rk = Ratekeeper(PERIOD, clock, catch_up=catch_up)
+        rk.start()
+        for k in range(60):
+            rk.wait()
+            clock.advance(100_000)  # the cycle's own work
+            if k in (10, 30, 50):
+                clock.advance(4 * PERIOD)
+        assert rk.overruns == 3, catch_up
+        assert rk.skipped == (0 if catch_up else 12), catch_up
 
 
 def test_bad_period() -> None:
