@@ -186,6 +186,7 @@ def _run(args: argparse.Namespace) -> int:
         "ok": ok,
         "reason": reason,
         "embedded": embedded,
+        "interface": cfg.buses.valves.interface,
         "wall_s": wall,
         "logged": cfg.log.enabled,
         "mode": cfg.loop.mode,
@@ -222,10 +223,17 @@ def _progress(t_s: float) -> None:
     print(f"\r  simulated {t_s:6.1f} s", end="", file=sys.stderr, flush=True)
 
 
+def _transport(s: dict[str, Any]) -> str:
+    """The two-process run's python-can interface as the summary names it (summaries written
+    before the field existed were all SocketCAN)."""
+    interface = str(s.get("interface", "socketcan"))
+    return "SocketCAN" if interface == "socketcan" else f"python-can {interface}"
+
+
 def render(s: dict[str, Any], out: Path) -> str:
     """The one-screen summary."""
     ctl, emu = s.get("controller", {}), s.get("emulator", {})
-    where = "one process, in-process bus" if s["embedded"] else "two processes, SocketCAN"
+    where = "one process, in-process bus" if s["embedded"] else "two processes, " + _transport(s)
     lines = [
         f"run: {'OK' if s['ok'] else 'FAILED: ' + s['reason']}  ({where}, {s['mode']}, "
         f"{s['rate_hz']:g} Hz, {s['duration_s']:g} s simulated in {s['wall_s']:.1f} s wall)",

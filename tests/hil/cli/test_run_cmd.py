@@ -285,3 +285,24 @@ def test_require_safe_fails_a_run_that_ends_in_a_fault(
     assert main([*args, "--fault", "crc:PRES_3@0.1-0.12", "--require-safe"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: --require-safe: the controller ended FAULT (PRES_3: CRC")
+
+
+def test_the_summary_names_the_two_process_transport(tmp_path: Path) -> None:
+    """A two-process run over another python-can interface than SocketCAN (udp_multicast,
+    pcan, ...) said "SocketCAN" all the same."""
+    from hil.cli.run_cmd import render
+
+    argv = ["run", "--bus", "virtual", "--duration", "0.05", "--no-log", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interface"] == "virtual"
+    assert "(one process, in-process bus," in render(summary, tmp_path)
+    summary["embedded"] = False
+    for interface, said in (
+        ("socketcan", "SocketCAN"),
+        ("udp_multicast", "python-can udp_multicast"),
+    ):
+        summary["interface"] = interface
+        assert f"(two processes, {said}," in render(summary, tmp_path)
+    del summary["interface"]  # a summary of an earlier version
+    assert "(two processes, SocketCAN," in render(summary, tmp_path)
