@@ -1,6 +1,8 @@
 """``hil dbc``: check the DBC files, compute the bus load, print the frame tables of docs/can.md.
 
-``hil dbc check [FILES...]`` prints one line per rule violation (exit 1 on any);
+``hil dbc check [FILES...]`` prints one line per rule violation (exit 1 on any); with
+``--nodes`` also one per message, signal or value-table code the controller and the emulator
+need that the files' buses lack (`hil.can.database.NODE_CONTRACT`);
 ``hil dbc busload`` prints the worst-case load per bus (exit 1 above ``--limit``);
 ``hil dbc doc`` prints the markdown frame tables, ``hil dbc doc --update docs/can.md``
 rewrites the generated blocks of that file.
@@ -38,6 +40,12 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
 
     c = dsub.add_parser("check", help="list rule violations of DBC files (exit 1 on any)")
     c.add_argument("files", nargs="*", metavar="FILE", help="DBC files (default: shipped files)")
+    c.add_argument(
+        "--nodes",
+        action="store_true",
+        help="also check that each bus the files belong to (BusName) has every message, "
+        "signal, unit and value-table code the controller and emulator use",
+    )
     c.set_defaults(func=_run_check)
 
     b = dsub.add_parser("busload", help="worst-case load per bus at a control-loop rate")
@@ -93,12 +101,13 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
 
 def _run_check(args: argparse.Namespace) -> int:
     files = [Path(f) for f in args.files] or shipped_files()
-    violations = check_files(files)
+    violations = check_files(files, nodes=args.nodes)
     for v in violations:
         print(v)
     if violations:
         return 1
-    print(f"ok: {len(files)} file(s), no rule violations")
+    nodes = ", nothing the nodes need is missing" if args.nodes else ""
+    print(f"ok: {len(files)} file(s), no rule violations{nodes}")
     return 0
 
 

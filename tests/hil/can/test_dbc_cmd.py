@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -117,3 +118,89 @@ def test_busload_help_and_bad_numbers(capsys):
     for args, says in ((["--rate", "inf"], "--rate"), (["--limit", "nan"], "--limit")):
         code, out, err = run(capsys, "dbc", "busload", *args)
         assert code == 1 and out == "" and err.startswith(f"error: {says}: ")
+
+
+# -- hil dbc check --nodes -------------------------------------------------------------------
+
+
+def test_check_nodes_shipped_files_pass(capsys):
+    code, out, _ = run(capsys, "dbc", "check", "--nodes")
+    assert (code, out) == (
+        0,
+        "ok: 2 file(s), no rule violations, nothing the nodes need is missing\n",
+    )
+
+
+def _without_message(text: str, frame_id: int) -> str:
+    """The DBC text without message ``frame_id``: its BO_ block and every line about it."""
+    lines = text.splitlines(keepends=True)
+    out, skipping = [], False
+    for line in lines:
+        if line.startswith(f"BO_ {frame_id} "):
+            skipping = True
+            continue
+        if skipping and line.startswith(" SG_ "):
+            continue
+        skipping = False
+        if re.match(rf"(CM_ (BO_|SG_)|VAL_|BA_ \"\w+\" BO_) {frame_id} ", line):
+            continue
+        out.append(line)
+    return "".join(out)
+
+
+def _copy(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_check_nodes_reports_each_missing_piece_on_its_line(tmp_path, capsys):
+    import dbc
+
+    valves = dbc.path("rig_valves.dbc").read_text(encoding="utf-8")
+    sensors = dbc.path("rig_sensors.dbc").read_text(encoding="utf-8")
+    no_reset = _copy(tmp_path, "no_reset.dbc", _without_message(valves, 17))
+    renamed = _copy(
+        tmp_path,
+        "renamed.dbc",
+        sensors.replace(
+            ' SG_ P2 : 32|16@1+ (1000,-100000) [-100000|50000000] "Pa" CTRL\n\nBO_ 531',
+            ' SG_ P_2 : 32|16@1+ (1000,-100000) [-100000|50000000] "Pa" CTRL\n\nBO_ 531',
+        ).replace("CM_ SG_ 530 P2 ", "CM_ SG_ 530 P_2 "),
+    )
+    table = 'VAL_ 387 State 0 "INIT" 1 "DISABLED" 2 "ENABLED" 3 "FAULT" 4 "SAFE" ;'
+    no_safe = _copy(tmp_path, "no_safe.dbc", valves.replace(table, table.replace(' 4 "SAFE"', "")))
+    for path, line in (
+        (no_reset, f"{no_reset}: bus valves: no message CTRL_RESET (the controller reads it)"),
+        (renamed, f"{renamed}: message PRES_2 (0x212): no signal P2 (the controller reads it)"),
+        (
+            no_safe,
+            f"{no_safe}: message VALVE_STATUS_3 (0x183): signal State: value table lacks 4 SAFE",
+        ),
+    ):
+        assert run(capsys, "dbc", "check", str(path))[:2] == (
+            0,
+            "ok: 1 file(s), no rule violations\n",
+        )
+        code, out, err = run(capsys, "dbc", "check", "--nodes", str(path))
+        assert (code, out, err) == (1, line + "\n", "")
+
+
+def test_check_nodes_on_both_buses_at_once(tmp_path, capsys):
+    """Findings of each bus, from the files that make it up; a bus not given is not checked."""
+    import dbc
+
+    valves = dbc.path("rig_valves.dbc").read_text(encoding="utf-8")
+    no_hb = _copy(tmp_path, "no_hb.dbc", _without_message(valves, 128))
+    code, out, _ = run(
+        capsys, "dbc", "check", "--nodes", str(no_hb), str(dbc.path("rig_sensors.dbc"))
+    )
+    assert (code, out) == (
+        1,
+        f"{no_hb}: bus valves: no message CTRL_HEARTBEAT (the controller sends it)\n",
+    )
+    code, out, _ = run(capsys, "dbc", "check", "--nodes", str(FILES / "minimal.dbc"))
+    assert code == 1
+    assert out.endswith(
+        "bus 'test' is none of the rig's buses (valves, sensors): the nodes do not use it\n"
+    )
