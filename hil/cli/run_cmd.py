@@ -247,7 +247,7 @@ def render(s: dict[str, Any], out: Path) -> str:
     ]
     tr = ctl.get("tracking", {})
     windows = tr.get("max_abs_error_per_window_m", {})
-    if tr.get("max_abs_error_m"):
+    if tr.get("max_abs_error_m") and windows:  # no window: no sample (never RUNNING)
         names = list(windows)
         lines.append(
             "tracking error [mm]   max |e|     RMS   max |e| per window ("

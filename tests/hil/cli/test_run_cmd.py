@@ -306,3 +306,22 @@ def test_the_summary_names_the_two_process_transport(tmp_path: Path) -> None:
         assert f"(two processes, {said}," in render(summary, tmp_path)
     del summary["interface"]  # a summary of an earlier version
     assert "(two processes, SocketCAN," in render(summary, tmp_path)
+
+
+def test_a_run_that_never_started_prints_no_tracking_table(tmp_path: Path) -> None:
+    """Zero-sample tracking figures (a controller never RUNNING) printed a table of zeros
+    under an empty window list."""
+    from hil.cli.run_cmd import render
+
+    argv = ["run", "--bus", "virtual", "--duration", "0.05", "--no-log", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert "tracking error [mm]" in render(summary, tmp_path)
+    summary["controller"]["started"] = False
+    summary["controller"]["tracking"] = {
+        "max_abs_error_m": [0.0] * 4,
+        "rms_error_m": [0.0] * 4,
+        "max_abs_error_per_window_m": {},
+    }
+    text = render(summary, tmp_path)
+    assert "never RUNNING" in text and "tracking error" not in text and "leg 1" not in text
