@@ -1,11 +1,14 @@
 """DBC files for offline decoding: from paths, from a log's attachments, one decoder per bus.
 
+`attached_dbcs` and `extract_dbcs` give back the DBC files a log carries (``hil log dbc``).
+
 Decoding here is for review (and for the writer's optional background decoding); it uses
 cantools directly with ``strict=True`` and ``decode_choices=False``.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,8 +16,8 @@ from typing import Any
 
 import cantools
 
-from hil.errors import DbcError
-from hil.logs.schemas import DBC_MEDIA_TYPE
+from hil.errors import DbcError, LogFileError
+from hil.logs.schemas import DBC_MEDIA_TYPE, bus_name
 
 
 def load_dbc(path: str | Path) -> Any:
@@ -193,3 +196,107 @@ def message_periods_s(decoder: FrameDecoder) -> Mapping[str, float | None]:
         name: (msg.cycle_time / 1000.0 if msg.cycle_time else None)
         for name, (_bus, msg) in decoder.messages.items()
     }
+
+
+# ---------------------------------------------------------------- the files a log carries
+@dataclass(frozen=True)
+class AttachedDbc:
+    """One DBC attachment of a log and the file name it is extracted to.
+
+    ``file`` is ``<bus>.dbc`` for the one DBC of a bus, ``<bus>-<stem>.dbc`` when a bus has
+    several, and the attachment's own file name for a DBC of every bus (``dbc/<file>``).
+    """
+
+    bus: str | None
+    name: str
+    data: bytes
+    file: str
+
+    @property
+    def size(self) -> int:
+        """Size [bytes]."""
+        return len(self.data)
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the bytes, hex."""
+        return hashlib.sha256(self.data).hexdigest()
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON figures."""
+        return {
+            "bus": self.bus,
+            "name": self.name,
+            "file": self.file,
+            "size": self.size,
+            "sha256": self.sha256,
+        }
+
+
+def attached_dbcs(attachments: Iterable[tuple[str, str, bytes]]) -> list[AttachedDbc]:
+    """The DBC attachments ``(name, media_type, data)`` of a log, in the log's order.
+
+    Raises
+    ------
+    LogFileError
+        Two attachments would be extracted to the same file name.
+    """
+    found = [
+        (bus_of_attachment(name), name, data)
+        for name, media_type, data in attachments
+        if is_dbc_attachment(name, media_type)
+    ]
+    per_bus: dict[str | None, int] = {}
+    for bus, _name, _data in found:
+        per_bus[bus] = per_bus.get(bus, 0) + 1
+    out: list[AttachedDbc] = []
+    taken: dict[str, str] = {}
+    for bus, name, data in found:
+        stem = bus_name(Path(name).stem)
+        if bus is None:
+            file = f"{stem}.dbc"
+        elif per_bus[bus] == 1:
+            file = f"{bus_name(bus)}.dbc"
+        else:
+            file = f"{bus_name(bus)}-{stem}.dbc"
+        if file in taken:
+            raise LogFileError(
+                f"DBC attachments {taken[file]} and {name} would both be extracted as {file}"
+            )
+        taken[file] = name
+        out.append(AttachedDbc(bus, name, data, file))
+    return out
+
+
+def extract_dbcs(
+    dbcs: Iterable[AttachedDbc], out_dir: str | Path, *, force: bool = False
+) -> list[Path]:
+    """Write each DBC as ``out_dir/<file>`` (`AttachedDbc.file`), byte for byte.
+
+    Every target is checked before any is written: with ``force`` False an existing file is
+    an error and nothing is written. ``out_dir`` is created if missing.
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order of ``dbcs``.
+
+    Raises
+    ------
+    LogFileError
+        No DBC, or a target exists (without ``force``) or is a directory.
+    """
+    dbcs = list(dbcs)
+    if not dbcs:
+        raise LogFileError("no DBC attached to the log")
+    out = Path(out_dir)
+    targets = [out / d.file for d in dbcs]
+    for path in targets:
+        if path.is_dir():
+            raise LogFileError(f"--out: {path} is a directory")
+        if path.exists() and not force:
+            raise LogFileError(f"--out: {path} exists; give --force to overwrite it")
+    out.mkdir(parents=True, exist_ok=True)
+    for path, d in zip(targets, dbcs, strict=True):
+        path.write_bytes(d.data)
+    return targets
