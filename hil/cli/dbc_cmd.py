@@ -2,7 +2,7 @@
 
 ``hil dbc check [FILES...]`` prints one line per rule violation (exit 1 on any); with
 ``--nodes`` also one per message, signal or value-table code the controller and the emulator
-need that the files' buses lack (`hil.can.database.NODE_CONTRACT`);
+need that the files' buses lack (`hil.can.contract.NODE_CONTRACT`);
 ``hil dbc busload`` prints the worst-case load per bus (exit 1 above ``--limit``);
 ``hil dbc doc`` prints the markdown frame tables, ``hil dbc doc --update docs/can.md``
 rewrites the generated blocks of that file.
