@@ -51,6 +51,8 @@ ENABLED = 2  # ValveState.ENABLED in VALVE_STATUS_i
 VALVE_FAULT_STATE = 3
 VALVE_SAFE_STATE = 4  # the driver's own stop (E-stop, heartbeat lost): left on a disable ack
 _VALVE_STOPPED = (VALVE_FAULT_STATE, VALVE_SAFE_STATE)
+#: The faults a lost ESTOP frame replaces as the cause (the valve side's: a consequence).
+_ESTOP_OVERRIDES = frozenset((Fault.NONE, Fault.VALVE_FAULT, Fault.VALVE_TIMEOUT))
 _OK = FrameResult.OK  # an enum member's attribute lookup costs more than a global's
 #: What a python-can bus raises when it cannot send or receive.
 BUS_ERRORS = (can.CanError, OSError)
@@ -532,13 +534,19 @@ class ControllerNode:
         elif fault is Fault.NONE and self.mode is Mode.FAULT:
             # what a reset needs of the valve side: every driver heard, none in FAULT or SAFE
             # (a healthy one leaves them on the disable commands FAULT sends every cycle, SAFE
-            # once its own cause is gone)
+            # once its own cause is gone), none held DISABLED by a cause it reports (a lost
+            # heartbeat or E-stop on its side: it would not enable)
             if not valves_valid:
                 name = self.status[next(i for i, v in enumerate(states) if v is None)]
                 fault, detail = Fault.VALVE_TIMEOUT, f"{name}: {_reason(vp, name)}"
             elif VALVE_FAULT_STATE in states or VALVE_SAFE_STATE in states:
                 i = next(i for i, v in enumerate(states) if v in _VALVE_STOPPED)
                 fault, detail = Fault.VALVE_FAULT, self._valve_detail(i)
+            else:  # a DISABLED driver with a fault code: something keeps it from enabling
+                codes = [v["FaultCode"] for n in self.status if (v := values(n)) is not None]
+                if any(codes):
+                    i = next(i for i, c in enumerate(codes) if c)
+                    fault, detail = Fault.VALVE_FAULT, self._valve_detail(i)
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
         # (the DBC: a lost ESTOP frame counts as STOP); before that it only blocks start-up
         stop_s, stop_v = _signal(sp, "ESTOP", "StopRequest"), _signal(vp, "ESTOP", "StopRequest")
@@ -546,7 +554,9 @@ class ControllerNode:
             fault, detail = Fault.ESTOP, "E-stop requested"
         elif stop_s is None or stop_v is None:
             sensors_valid = False
-            if fault is Fault.NONE and self.mode in (Mode.READY, Mode.RUNNING):
+            # a valve's fault is no cause of its own here: the drivers go SAFE on the same
+            # lost frame, and in one process their status says so in this very cycle
+            if fault in _ESTOP_OVERRIDES and self.mode in (Mode.READY, Mode.RUNNING):
                 bus = "sensors" if stop_s is None else "valves"
                 parser = sp if stop_s is None else vp
                 fault = Fault.ESTOP

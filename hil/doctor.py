@@ -364,6 +364,7 @@ def check_devices(
                 names[role],
                 timeouts_s=dict.fromkeys(timed, cfg.timeouts.sensor_timeout),
                 loop_period_s=period_s,
+                accept_fd=bus_cfg.fd,  # as the controller's own parsers
             )
             ids = {m.frame_id for m in db.messages}
             try:

@@ -122,7 +122,10 @@ def to_si(text: str | float | int, unit: str, key: str) -> float:
     if isinstance(text, bool):
         raise ConfigError(f"{key}: expected a quantity in {unit or 'no unit'}, got a boolean")
     if isinstance(text, int | float):
-        value = float(text)
+        try:
+            value = float(text)
+        except OverflowError:  # an integer of hundreds of digits
+            raise ConfigError(f"{key}: value must be finite, got {str(text)[:40]}...") from None
     elif isinstance(text, str):
         ureg = _registry()
         try:

@@ -35,6 +35,7 @@ from hil.can.database import consumed_ids, load_bus
 from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
+from hil.errors import ConfigError
 from hil.nodeconfig import NodeConfig
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.scenario import STARTUP_ALLOWANCE_S, Scenario
@@ -146,6 +147,14 @@ class EmulatorNode:
         self.panel = Parser(self.db["valves"], ["ESTOP"], loop_period_s=self.period_s)
         self.estop_id = self.db["valves"].get_message_by_name("ESTOP").frame_id
         self.heartbeat_timeout_ns = round(cfg.timeouts.heartbeat_timeout * 1e9)
+        hb_interval_ns = self.hb_every * self.period_ns  # the controller's heartbeat spacing
+        if self.heartbeat_timeout_ns < 2 * hb_interval_ns:
+            raise ConfigError(
+                f"timeouts.heartbeat_timeout: {cfg.timeouts.heartbeat_timeout * 1e3:g} ms is "
+                f"less than two heartbeat periods ({2 * hb_interval_ns / 1e6:g} ms: "
+                "CTRL_HEARTBEAT's cycle time at this loop rate); the valve drivers would go "
+                "SAFE between two heartbeats"
+            )
         self._hb_valid_ns: int | None = None  # when the last valid heartbeat arrived
         #: what the drivers see of the stop chain at the last step (`driver_step`'s ``stop``)
         self.stop_cause = _ESTOP
@@ -310,7 +319,10 @@ class EmulatorNode:
         ``ESTOP`` while the panel's frame on the valves bus says STOP or is not valid (never
         received yet, lost, or failing its checks: the DBC counts a lost ESTOP as STOP);
         else ``HEARTBEAT_LOST`` when no valid ``CTRL_HEARTBEAT`` arrived within
-        ``timeouts.heartbeat_timeout``; else ``NONE``.
+        ``timeouts.heartbeat_timeout``; else ``NONE``. The heartbeat rule is a consumer
+        timeout (as CiA 301's heartbeat consumer): its age is that of the last frame that
+        passed the parser's checks, and a frame that fails them is one not received, where the
+        parser's validity would end at the first bad frame.
         """
         panel = self.panel
         panel.check(t_ns)
@@ -453,13 +465,8 @@ class EmulatorNode:
             self._put(bus, out, t_ns)
 
     def _send_plain(self, bus: str, name: str, values: Mapping[str, Any], t_ns: int) -> None:
-        """`_send` without faults planned: the frame goes out as packed (`_put` inlined)."""
-        msg = self.packer[bus].pack(name, values, t_ns)
-        self.buses[bus].send(msg)
-        self.rec.frame(bus, msg, t_ns, tx=True)
-        self.counters.frames_sent += 1
-        if bus == "valves" and msg.arbitration_id == self.estop_id:
-            self.panel.update(msg, t_ns)
+        """`_send` without faults planned: the frame goes out as packed."""
+        self._put(bus, self.packer[bus].pack(name, values, t_ns), t_ns)
 
     def _put(self, bus: str, msg: can.Message, t_ns: int) -> None:
         """Send one frame (tampered or not); an ESTOP on the valves bus reaches the drivers."""

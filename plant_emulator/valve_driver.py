@@ -13,8 +13,9 @@ A pure state machine per valve::
 
 The rig bus DBC's rules (``CTRL_HEARTBEAT``: "the valve drivers go SAFE when it is lost";
 ``ESTOP``: "every node goes SAFE on STOP or when this frame is lost"). While such a cause is
-present a driver in DISABLED does not enable (a command with Enable = 1 leaves it DISABLED), so
-before the panel's and the controller's first valid frames nothing can be enabled. A FAULT keeps
+present a driver in DISABLED does not enable (a command with Enable = 1 leaves it DISABLED)
+and reports the cause as its ``FaultCode``, so before the panel's and the controller's first
+valid frames nothing can be enabled, and the status says why. A FAULT keeps
 its own cause (the first cause stays, as in the controller).
 
 The spool target is the commanded setpoint only in ENABLED with mode SPOOL_POSITION; in every
@@ -123,7 +124,7 @@ def driver_step(
         What the driver sees of the rig's stop chain at ``t_ns``: ``ESTOP`` (the E-stop
         pressed, or its frame not valid), ``HEARTBEAT_LOST`` (no valid controller heartbeat
         within its timeout), or ``NONE``. Anything but NONE sends an ENABLED driver to SAFE
-        and keeps a DISABLED or SAFE one from enabling.
+        and keeps a DISABLED (reporting it as its fault code) or SAFE one from enabling.
     """
     last = s.last_cmd_ns if cmd is None else t_ns
     state = s.state
@@ -138,14 +139,16 @@ def driver_step(
     if stop is not _NO_FAULT:
         if state is _ENABLED:
             return DriverState(_SAFE, stop, last), 0.0
-        return DriverState(state, s.fault, last), 0.0  # DISABLED or SAFE: stays
+        if state is _SAFE:  # its first cause stays
+            return DriverState(_SAFE, s.fault, last), 0.0
+        return DriverState(_DISABLED, stop, last), 0.0  # DISABLED, and the code says why
     if state is _SAFE:
         if cmd is not None and not cmd.enable:
             return DriverState(_DISABLED, _NO_FAULT, last), 0.0
         return DriverState(_SAFE, s.fault, last), 0.0
     if cmd is None:
         target = s.setpoint if state is _ENABLED else 0.0
-        return DriverState(state, s.fault, last, target), target
+        return DriverState(state, _NO_FAULT, last, target), target
     if not cmd.enable or cmd.mode is _MODE_DISABLED:
         return DriverState(_DISABLED, _NO_FAULT, last), 0.0
     target = cmd.setpoint if cmd.mode is _SPOOL_POSITION else 0.0

@@ -25,7 +25,7 @@ N_LEGS: Final = 4
 #: What the controller (controller/node.py) and the emulator (plant_emulator/node.py) read
 #: and write of each bus: message -> the signals they use, besides ``CRC`` and ``Counter``
 #: (the packer's and parser's, which `check_database` covers). ``{leg}`` stands for the leg
-#: number. tests/hil/can/test_database.py scans the two nodes' sources, so that a name they
+#: number. tests/hil/can/test_contract.py scans the two nodes' sources, so that a name they
 #: start to use cannot be missing here.
 NODE_CONTRACT: Final[Mapping[str, Mapping[str, tuple[str, ...]]]] = MappingProxyType(
     {

@@ -4,8 +4,10 @@ Deadlines are ``t0 + k * period``: they never drift with the loop's own run time
 finishes after its next deadline is an *overrun*. Missed deadlines are either skipped (the
 schedule jumps to the next future deadline, default: a late controller should not burst) or
 caught up (every deadline is served, back to back, while the loop is less than
-``max_behind`` periods behind). Either way one stall is one overrun: the late deadlines a
-catch-up serves back to back count once, as the skip does.
+``max_behind`` periods behind). Either way one stall is one overrun: while a catch-up gains
+on the schedule (each late deadline served less late than the one before) its deadlines count
+once, as the skip does; a late deadline that does not gain (the loop cannot keep up) counts
+again, so a loop that is slower than its period counts every cycle in both modes.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class Ratekeeper:
         self.cycle = TimingStats()
         self._cycle_start_ns: int | None = None
         self._catching_up = False  # the previous deadline was served late (catch-up only)
+        self._behind_ns = 0  # how late, at the previous wait (while catching up)
 
     def start(self) -> int:
         """Restart the schedule: the first deadline is one period from now (returned, ns)."""
@@ -68,16 +71,19 @@ class Ratekeeper:
         if self._cycle_start_ns is not None:
             self.cycle.record(now - self._cycle_start_ns)
         if now > self.next_ns:
-            if not self._catching_up:  # a new stall (the catch-up of one counts once)
+            late_ns = now - self.next_ns
+            # a new stall, or a catch-up that lost ground: an overrun (a catch-up that gains
+            # on the schedule is the same stall, counted once)
+            if not self._catching_up or late_ns >= self._behind_ns:
                 self.overruns += 1
-            behind = (now - self.next_ns) // self.period_ns
+            behind = late_ns // self.period_ns
             if not self.catch_up or behind >= self.max_behind:
                 missed = behind + 1
                 self.skipped += missed
                 self.next_ns += missed * self.period_ns
                 self._catching_up = False
             else:
-                self._catching_up = True
+                self._catching_up, self._behind_ns = True, late_ns
         else:
             self._catching_up = False
         deadline = self.next_ns

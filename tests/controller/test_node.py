@@ -661,3 +661,62 @@ def test_a_classic_node_does_not_take_can_fd_frames() -> None:
         assert emu.pending[0] is None
     finally:
         close_all([*emu.buses.values(), *ctl.buses.values()])
+
+
+@pytest.mark.parametrize("spec", ["dropout:ESTOP@0.6-0.7", "delay:ESTOP=3@0.6-0.7"])
+def test_a_lost_estop_frame_is_the_cause_not_the_drivers_reaction_to_it(spec: str) -> None:
+    """The panel's frames lost (or late) on both buses: the drivers go SAFE (ESTOP) on the same
+    step the controller's ESTOP times out, and in one process their status arrives in that
+    cycle; the latched cause must be ESTOP (it was VALVE_FAULT, "SAFE (ESTOP)")."""
+    ctl, _ = _pair_with_panel(spec, 400, lambda k: None)
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.ESTOP), ctl.fault_detail
+    assert "ESTOP frame lost" in ctl.fault_detail
+    emu = ctl.emulator  # type: ignore[attr-defined]
+    assert emu.counters.safe_stops == RIG.n_legs  # they went SAFE (ESTOP) too
+    assert {d.state.name for d in emu.drivers} == {"DISABLED"}  # released: disable commands
+
+
+def test_a_reset_is_refused_while_a_driver_reports_what_keeps_it_disabled() -> None:
+    """E-stop at 0.3-0.4 s, released; from 0.5 to 0.8 s the drivers do not see the
+    controller's heartbeat (their receive side, not the controller's: it keeps sending), so
+    they stay DISABLED and report HEARTBEAT_LOST. A reset pressed then is refused and names
+    it; one pressed after it clears starts the run again."""
+    from hil.can.packer import Packer
+    from plant_emulator.faults import FaultPlan
+    from plant_emulator.valve_driver import ValveFault
+
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 30.0)
+    emu = EmulatorNode(
+        RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse(["estop@0.3-0.4"])
+    )
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
+    own_view = emu._stop_cause
+    deaf = [False]
+
+    def stop_cause(t_ns: int) -> ValveFault:
+        cause = own_view(t_ns)
+        return ValveFault.HEARTBEAT_LOST if deaf[0] and cause is ValveFault.NONE else cause
+
+    emu._stop_cause = stop_cause  # type: ignore[method-assign]
+    panel, packer = net.bus("valves"), Packer(ctl.db["valves"])
+    details = []
+    try:
+        for k in range(600):
+            deaf[0] = 250 <= k < 400
+            if k % 10 == 0:  # presses at 0.6-0.7 s (drivers deaf) and 0.9-1.0 s
+                press = 300 <= k < 350 or 450 <= k < 500
+                panel.send(packer.pack("CTRL_RESET", {"ResetRequest": int(press)}, k * PERIOD))
+            _step(k, emu, ctl)
+            if k == 340:
+                states = {(d.state.name, d.fault.name) for d in emu.drivers}
+                assert states == {("DISABLED", "HEARTBEAT_LOST")}
+                details.append(ctl._detail_now)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values(), panel])
+    assert details == ["VALVE_STATUS_1: DISABLED (HEARTBEAT_LOST)"]
+    modes = [m for _, m, _ in ctl.transitions]
+    assert modes.count("RUNNING") == 2 and modes.count("FAULT") == 1, ctl.transitions
+    t_reset = next(t for t, m, _ in ctl.transitions if m == "WAIT_SENSORS" and t > 0.3)
+    assert 0.9 <= t_reset <= 0.96, ctl.transitions  # the second press; the first refused
+    assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)

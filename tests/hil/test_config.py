@@ -59,6 +59,10 @@ def test_override_with_other_unit(tmp_path: Path) -> None:
         ('[valve]\nspool_model = "third"\n', "spool_model"),
         ('[cylinder]\nA6 = "lots"\n', "A6"),
         ("[cylinder\n", "TOML"),
+        (
+            "[fluid]\nsupply_pressure = 1" + "0" * 400 + "\n",
+            "supply_pressure: value must be finite",
+        ),
     ],
 )
 def test_bad_files_name_the_key(tmp_path: Path, text: str, needle: str) -> None:

@@ -446,3 +446,39 @@ def test_the_shared_real_time_loop_rides_out_a_host_stall() -> None:
         assert figures["overruns"] == 1, stall_ms
         if fault is Fault.NONE:  # beyond CATCH_UP_S the loop skips, as it must
             assert ctl.mode is Mode.SAFE and figures["skipped_deadlines"] == 0
+
+
+def test_a_shared_loop_slower_than_its_period_faults_cycle_overrun() -> None:
+    """Every cycle of the one-process real-time loop takes 1.05 periods from 0.2 s on: the
+    loop cannot keep up, every late deadline counts, and the supervisor's budget ends the run
+    in CYCLE_OVERRUN within about its 50 misses (counting a catch-up once, it ran 100 ms
+    behind and ended in a SENSOR_TIMEOUT at 2.1 s instead)."""
+    from hil.can.membus import MemoryNetwork
+    from hil.runtime.clock import ManualClock
+    from hil.runtime.stats import TimingStats
+    from hil.session import memory_buses, serve_both, shared_ratekeeper
+
+    scenario = load_scenario("paper", RIG.n_legs, 3.0)
+    cfg = with_changes(NodeConfig(), loop={"mode": "realtime"}, scenario={"duration": 3.0})
+    period = cfg.loop.period_ns
+    net = MemoryNetwork()
+    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(
+        RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG, scenario)
+    )
+    clock = ManualClock()
+    rk = shared_ratekeeper(period, clock)
+    cycles = [0]
+
+    def slow(clock: ManualClock = clock, cycles: list[int] = cycles) -> None:
+        cycles[0] += 1
+        if cycles[0] > 100:
+            clock.advance(period + period // 20)
+
+    try:
+        serve_both(emu, ctl, period, rk, TimingStats(), [slow])
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    assert ctl.fault is Fault.CYCLE_OVERRUN, ctl.fault_detail
+    t_fault = next(t for t, m, _ in ctl.transitions if m == "FAULT")
+    assert 0.2 < t_fault < 0.2 + 60 * period / 1e9, t_fault

@@ -9,12 +9,14 @@ from typing import Any
 
 import can
 import numpy as np
+import pytest
 
 from controller.reference import Sinusoid
 from hil.can.database import load_bus
 from hil.can.membus import MemoryNetwork
 from hil.can.packer import Packer
 from hil.config import load_rig
+from hil.errors import ConfigError
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all
 from hil.runtime.recorder import MemoryRecorder
@@ -214,8 +216,9 @@ def _states(node: EmulatorNode) -> set[tuple[str, str]]:
 
 
 def test_drivers_do_not_enable_before_panel_and_heartbeat_are_valid() -> None:
-    """Enable commands from the first step: the drivers stay DISABLED until the panel's
-    ESTOP frames (debounced) and a controller heartbeat are valid, then they enable."""
+    """Enable commands from the first step: the drivers stay DISABLED, reporting the cause as
+    their fault code, until the panel's ESTOP frames (debounced) and a controller heartbeat
+    are valid, then they enable."""
     period_ns = CFG.loop.period_ns
     with _node(load_scenario("paper", RIG.n_legs, 1.0)) as (node, _):
         heartbeat = _Heartbeat(node)
@@ -228,8 +231,13 @@ def test_drivers_do_not_enable_before_panel_and_heartbeat_are_valid() -> None:
             node.cycle(step, t_ns)
             if step < 20:
                 assert node.stop_cause in (ValveFault.ESTOP, ValveFault.HEARTBEAT_LOST)
-                assert _states(node) <= {("INIT", "NONE"), ("DISABLED", "NONE")}
+                # blocked, and the status says why: the panel first, then the heartbeat
+                assert _states(node) <= {(name, "NONE") for name in ("INIT", "DISABLED")} | {
+                    ("DISABLED", node.stop_cause.name)
+                }
                 assert node.spool_targets == [0.0] * RIG.n_legs
+            if step == 19:
+                assert _states(node) == {("DISABLED", "HEARTBEAT_LOST")}
             if enabled_at is None and _states(node) == {("ENABLED", "NONE")}:
                 enabled_at = step
         assert node.stop_cause is ValveFault.NONE
@@ -324,5 +332,23 @@ def test_a_fault_keeps_its_cause_under_an_estop() -> None:
         _disable_all(node)
         node.cycle(60, 60 * period_ns)
         assert _states(node) == {("DISABLED", "NONE")}
+    finally:
+        close_all(buses.values())
+
+
+def test_a_heartbeat_timeout_shorter_than_two_heartbeats_is_refused() -> None:
+    """``heartbeat_timeout = "2 ms"`` (within its plausible range) made every run end at once
+    in VALVE_FAULT (SAFE, HEARTBEAT_LOST): the drivers timed out between two heartbeats."""
+    net = MemoryNetwork()
+    buses = memory_buses(net, "emulator")
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    try:
+        for timeout_s, rate in ((0.002, 500.0), (0.019, 500.0), (0.030, 40.0)):
+            cfg = with_changes(CFG, timeouts={"heartbeat_timeout": timeout_s}, loop={"rate": rate})
+            with pytest.raises(ConfigError, match=r"timeouts\.heartbeat_timeout: .* less than two"):
+                EmulatorNode(RIG, cfg, scenario, buses)
+        for timeout_s, rate in ((0.020, 500.0), (0.050, 40.0)):
+            cfg = with_changes(CFG, timeouts={"heartbeat_timeout": timeout_s}, loop={"rate": rate})
+            EmulatorNode(RIG, cfg, scenario, buses)
     finally:
         close_all(buses.values())

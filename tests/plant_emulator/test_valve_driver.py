@@ -101,11 +101,13 @@ def test_a_stop_cause_sends_an_enabled_driver_safe_and_blocks_enabling() -> None
 def test_a_disabled_driver_does_not_enable_while_a_stop_cause_lasts() -> None:
     s, _ = driver_step(DriverState(), None, 0, WD, ValveFault.ESTOP)  # INIT -> DISABLED
     assert s.state is ValveState.DISABLED
-    for k in range(1, 5):
-        s, target = driver_step(s, RUN, k * MS, WD, ValveFault.ESTOP)
-        assert (s.state, s.fault, target) == (ValveState.DISABLED, ValveFault.NONE, 0.0)
-    s, target = driver_step(s, RUN, 5 * MS, WD)
-    assert (s.state, target) == (ValveState.ENABLED, RUN.setpoint)
+    for k, cause in enumerate([ValveFault.ESTOP] * 3 + [ValveFault.HEARTBEAT_LOST] * 2, 1):
+        s, target = driver_step(s, RUN, k * MS, WD, cause)  # blocked: the code says why
+        assert (s.state, s.fault, target) == (ValveState.DISABLED, cause, 0.0)
+    s, target = driver_step(s, None, 6 * MS, WD)  # the cause is gone: no code
+    assert (s.state, s.fault, target) == (ValveState.DISABLED, ValveFault.NONE, 0.0)
+    s, target = driver_step(s, RUN, 7 * MS, WD)
+    assert (s.state, s.fault, target) == (ValveState.ENABLED, ValveFault.NONE, RUN.setpoint)
 
 
 def test_the_watchdog_comes_first_and_a_fault_keeps_its_cause() -> None:
@@ -114,8 +116,10 @@ def test_the_watchdog_comes_first_and_a_fault_keeps_its_cause() -> None:
     assert (s.state, s.fault) == (ValveState.FAULT, ValveFault.CMD_TIMEOUT)
     s, _ = driver_step(s, RUN, WD + 2 * MS, WD, ValveFault.ESTOP)
     assert (s.state, s.fault) == (ValveState.FAULT, ValveFault.CMD_TIMEOUT)
-    s, _ = driver_step(s, ACK, WD + 3 * MS, WD, ValveFault.ESTOP)  # ack: DISABLED, blocked
+    s, _ = driver_step(s, ACK, WD + 3 * MS, WD, ValveFault.ESTOP)  # ack: DISABLED
     assert (s.state, s.fault) == (ValveState.DISABLED, ValveFault.NONE)
+    s, _ = driver_step(s, RUN, WD + 4 * MS, WD, ValveFault.ESTOP)  # blocked, says why
+    assert (s.state, s.fault) == (ValveState.DISABLED, ValveFault.ESTOP)
 
 
 def test_fault_codes_are_the_dbc_value_table() -> None:

@@ -83,3 +83,33 @@ def test_catch_up_gives_up_beyond_max_behind() -> None:
     assert rk.skipped >= 8
     with pytest.raises(ValueError, match="max_behind"):
         Ratekeeper(PERIOD, clock, catch_up=True, max_behind=0)
+
+
+def test_a_loop_slower_than_its_period_counts_every_cycle_in_both_modes() -> None:
+    """Every cycle takes 1.05 periods: no catch-up ever gains, so each late deadline is an
+    overrun, skipped or caught up (counting a catch-up once let such a loop run 100 ms
+    behind with 5 overruns in 5000 cycles, and the budget never acted)."""
+    for catch_up in (False, True):
+        clock = ManualClock(0)
+        rk = Ratekeeper(PERIOD, clock, catch_up=catch_up, max_behind=50)
+        rk.start()
+        for _ in range(500):
+            rk.wait()
+            clock.advance(PERIOD + PERIOD // 20)
+        assert rk.overruns >= 495, (catch_up, rk.overruns)
+
+
+def test_a_catch_up_that_gains_is_one_overrun_one_that_loses_ground_counts() -> None:
+    """A 10-period stall, caught up at 0.5 periods a cycle: one overrun; a cycle in the
+    middle of it that takes 1.5 periods (the loop loses ground) is one more."""
+    for slow_cycle, expected in ((False, 1), (True, 2)):
+        clock = ManualClock(0)
+        rk = Ratekeeper(PERIOD, clock, catch_up=True, max_behind=50)
+        rk.start()
+        rk.wait()
+        clock.advance(10 * PERIOD)  # the stall
+        for k in range(40):
+            rk.wait()
+            clock.advance(PERIOD * 3 // 2 if slow_cycle and k == 5 else PERIOD // 2)
+        assert rk.skipped == 0
+        assert rk.overruns == expected, slow_cycle
