@@ -71,6 +71,28 @@ def _not_the_input(out: str | None, src: str, flag: str) -> None:
         raise LogFileError(f"{flag}: {out} is the input log {src}; give another file")
 
 
+def _output_file(out: str | None, src: str, flag: str) -> None:
+    """Refuse a FILE output that is the input log, any MCAP log, a folder or in a missing
+    folder (`hil.logs.outputs.check_output_file`); None: no such output."""
+    from hil.logs.outputs import check_output_file
+
+    if out is None:
+        return
+    _not_the_input(out, src, flag)
+    check_output_file(out, flag)
+
+
+def _output_dir(out: str | None, src: str, flag: str, pattern: str) -> None:
+    """Refuse a DIR output that is the input log or a file, or holds an MCAP log matching
+    ``pattern`` (`hil.logs.outputs.check_output_dir`); None: no such output."""
+    from hil.logs.outputs import check_output_dir
+
+    if out is None:
+        return
+    _not_the_input(out, src, flag)
+    check_output_dir(out, flag, pattern)
+
+
 def _known_buses(log: LogFile, names: list[str] | None, flag: str) -> None:
     """Refuse bus names the log has no frames of (it gave 'sent 0 frames' and exit 0)."""
     if not names:

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from hil.cli.log_cmd import LogCommands, _common, _not_the_input, _print
+from hil.cli.log_cmd import LogCommands, _common, _not_the_input, _output_dir, _print
 from hil.errors import LogFileError
 
 
@@ -30,8 +30,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.force and args.out is None:
         raise LogFileError("--force: only with --out DIR")
-    if args.out is not None and not args.out:
-        raise LogFileError("--out: empty path")
+    _output_dir(args.out, args.file, "--out", "*.dbc")
     with open_log(args.file) as log:
         dbcs = attached_dbcs(log.attachments())
     if not dbcs:

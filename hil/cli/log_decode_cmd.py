@@ -8,7 +8,7 @@ import json
 import sys
 from typing import Any
 
-from hil.cli.log_cmd import LogCommands, _common, _decoder, _not_the_input, _print, _progress
+from hil.cli.log_cmd import LogCommands, _common, _decoder, _output_file, _print, _progress
 
 
 def add_subparser(cmds: LogCommands) -> None:
@@ -29,7 +29,7 @@ def _run(args: argparse.Namespace) -> int:
     from hil.logs.decode import compare, decode_log
     from hil.logs.reader import open_log
 
-    _not_the_input(args.out, args.file, "--out")
+    _output_file(args.out, args.file, "--out")
     with open_log(args.file) as log:
         decoder = _decoder(args, log)
         prog = _progress(args, "decode", log.count(log.frame_topics()))

@@ -12,7 +12,8 @@ from hil.cli.log_cmd import (
     _decoder,
     _frame_count,
     _known_buses,
-    _not_the_input,
+    _output_dir,
+    _output_file,
     _print,
     _progress,
 )
@@ -74,8 +75,9 @@ def _run(args: argparse.Namespace) -> int:
     vector: VectorFormat | None = (
         "asc" if args.asc is not None else "blf" if args.blf is not None else None
     )
-    for flag in ("csv", "candump", "asc", "blf"):
-        _not_the_input(getattr(args, flag), args.file, f"--{flag}")
+    _output_dir(args.csv, args.file, "--csv", "*.csv")
+    for flag in ("candump", "asc", "blf"):
+        _output_file(getattr(args, flag), args.file, f"--{flag}")
     if args.csv is not None and args.dbc:
         raise LogFileError(
             "--dbc: export --csv writes the decoded topics as the run logged them; to decode "

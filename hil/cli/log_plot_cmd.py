@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from hil.cli.log_cmd import LogCommands, _common, _print, _progress
+from hil.cli.log_cmd import LogCommands, _common, _output_dir, _print, _progress
 
 
 def add_subparser(cmds: LogCommands) -> None:
@@ -21,6 +21,7 @@ def _run(args: argparse.Namespace) -> int:
     from hil.logs.plots import plot_log
     from hil.logs.reader import open_log
 
+    _output_dir(args.out, args.file, "--out", "*.png")
     with open_log(args.file) as log:
         prog = _progress(args, "plot", log.message_count)
         paths = plot_log(log, args.out, tick=prog)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from hil.cli.log_cmd import LogCommands, _common, _print, _progress
+from hil.cli.log_cmd import LogCommands, _common, _output_file, _print, _progress
 
 
 def add_subparser(cmds: LogCommands) -> None:
@@ -20,6 +20,7 @@ def add_subparser(cmds: LogCommands) -> None:
 def _run(args: argparse.Namespace) -> int:
     from hil.logs.recover import recover
 
+    _output_file(args.outfile, args.infile, "OUT")
     prog = _progress(args, "recover", os.path.getsize(args.infile))
     report = recover(args.infile, args.outfile, tick=prog)
     prog.done()

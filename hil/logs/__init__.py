@@ -15,6 +15,7 @@ Modules (one concept each):
 - `hil.logs.dbcs`     DBCs from paths or attachments, `FrameDecoder`
 - `hil.logs.info`, `hil.logs.decode`, `hil.logs.export`, `hil.logs.plots`, `hil.logs.replay`
   the ``hil log`` review commands
+- `hil.logs.outputs` their output paths, checked first: an MCAP log is never overwritten
 
 Importing this package imports nothing heavy; import the modules you need.
 """

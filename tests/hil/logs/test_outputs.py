@@ -1,0 +1,145 @@
+"""Output paths of ``hil log``: no command overwrites an MCAP log; a missing folder is named."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from hil.cli.main import main
+from hil.errors import LogFileError
+from hil.logs.chunks import MAGIC
+from hil.logs.outputs import check_output_dir, check_output_file, is_mcap_log
+
+from .conftest import Sample
+
+
+def _one_error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    return err[0]
+
+
+def test_is_mcap_log(sample: Sample, tmp_path: Path) -> None:
+    cut = tmp_path / "cut.png"  # a truncated log is still a log, whatever its name
+    cut.write_bytes(sample.path.read_bytes()[:100])
+    old = tmp_path / "old.asc"
+    old.write_text("date Mon Dec 14 10:00:00 2026\n")
+    assert is_mcap_log(sample.path) and is_mcap_log(cut)
+    assert not is_mcap_log(old) and not is_mcap_log(tmp_path) and not is_mcap_log(tmp_path / "n")
+    (tmp_path / "short").write_bytes(MAGIC[:4])
+    assert not is_mcap_log(tmp_path / "short")
+
+
+def test_library_checks(sample: Sample, tmp_path: Path) -> None:
+    check_output_file(tmp_path / "new.asc", "--asc")  # missing file in an existing folder
+    (tmp_path / "f").write_text("x")
+    cases: list[tuple[str | Path, str]] = [
+        (sample.path, f"--asc: {sample.path} is an MCAP log; refusing to overwrite it"),
+        (tmp_path / "no" / "x.asc", f"--asc: folder {tmp_path / 'no'} does not exist"),
+        (tmp_path / "f" / "x.asc", f"--asc: {tmp_path / 'f'} is not a folder"),
+        (tmp_path, f"--asc: {tmp_path} is a folder; give a file name"),
+        ("", "--asc: empty path"),
+    ]
+    for path, says in cases:
+        with pytest.raises(LogFileError) as e:
+            check_output_file(path, "--asc")
+        assert str(e.value) == says
+    check_output_dir(tmp_path / "a" / "b", "--csv", "*.csv")  # created later, with parents
+    shutil.copy(sample.path, tmp_path / "x.csv")
+    check_output_dir(tmp_path, "--out", "*.png")  # an MCAP named .csv is not a plot's target
+    for path, says in [
+        (tmp_path, f"--csv: {tmp_path / 'x.csv'} is an MCAP log; refusing to overwrite it"),
+        (tmp_path / "f", f"--csv: {tmp_path / 'f'} is a file, not a folder"),
+        (tmp_path / "f" / "d", f"--csv: {tmp_path / 'f'} is a file, not a folder"),
+    ]:
+        with pytest.raises(LogFileError) as e:
+            check_output_dir(path, "--csv", "*.csv")
+        assert str(e.value) == says
+
+
+#: (argv, the option in the message, the target) of every command that writes a file;
+#: {other} is another run's log, {dir} a folder holding it as {dir}/<name>.
+WRITERS = [
+    (["export", "{log}", "--asc", "{other}"], "--asc", "{other}"),
+    (["export", "{log}", "--blf", "{other}"], "--blf", "{other}"),
+    (["export", "{log}", "--candump", "{other}"], "--candump", "{other}"),
+    (["decode", "{log}", "--out", "{other}"], "--out", "{other}"),
+    (["recover", "{log}", "{other}"], "OUT", "{other}"),
+    (["export", "{log}", "--csv", "{dir}"], "--csv", "{dir}/controller_state.csv"),
+    (["plot", "{log}", "--out", "{dir}"], "--out", "{dir}/tracking_leg1.png"),
+    (["dbc", "{log}", "--out", "{dir}", "--force"], "--out", "{dir}/valves.dbc"),
+]
+
+
+@pytest.mark.parametrize(("argv", "flag", "target"), WRITERS)
+def test_no_command_overwrites_an_mcap_log(
+    sample: Sample,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    argv: list[str],
+    flag: str,
+    target: str,
+) -> None:
+    """`export --blf emulator.mcap controller.mcap` exited 0 and destroyed emulator.mcap."""
+    names = {"log": str(sample.path), "other": str(tmp_path / "emulator.mcap")}
+    names["dir"] = str(tmp_path / "out")
+    victim = Path(target.format(**names))
+    victim.parent.mkdir(exist_ok=True)
+    shutil.copy(sample.path, victim)
+    before = victim.read_bytes()
+    assert main(["log", *(a.format(**names) for a in argv)]) == 1
+    assert _one_error(capsys) == f"error: {flag}: {victim} is an MCAP log; refusing to overwrite it"
+    assert victim.read_bytes() == before
+    assert sorted(victim.parent.iterdir()) == [victim]  # nothing else written either
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["export", "{log}", "--asc", "{old}"],
+        ["export", "{log}", "--candump", "{old}"],
+        ["decode", "{log}", "--out", "{old}"],
+    ],
+)
+def test_other_existing_files_are_overwritten(
+    sample: Sample, tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    old = tmp_path / "old.txt"
+    old.write_text("an earlier export\n")
+    assert main(["log", *(a.format(log=sample.path, old=old) for a in argv)]) == 0
+    capsys.readouterr()
+    assert "an earlier export" not in old.read_text() and old.stat().st_size > 100
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["export", "{log}", "--asc", "{missing}/x.asc"], "--asc"),
+        (["export", "{log}", "--blf", "{missing}/x.blf"], "--blf"),
+        (["export", "{log}", "--candump", "{missing}/x.log"], "--candump"),
+        (["decode", "{log}", "--out", "{missing}/x.jsonl"], "--out"),
+        (["recover", "{log}", "{missing}/x.mcap"], "OUT"),
+    ],
+)
+def test_a_file_in_a_missing_folder_names_the_option(
+    sample: Sample, tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], flag: str
+) -> None:
+    """It was `error: [Errno 2] No such file or directory: ...`, no option named."""
+    missing = tmp_path / "no" / "such"
+    assert main(["log", *(a.format(log=sample.path, missing=missing) for a in argv)]) == 1
+    assert _one_error(capsys) == f"error: {flag}: folder {missing} does not exist"
+    assert not (tmp_path / "no").exists()
+
+
+def test_a_missing_output_folder_is_created(
+    sample: Sample, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A DIR output is created with its parents, as before."""
+    out = tmp_path / "a" / "b"
+    assert main(["log", "export", str(sample.path), "--csv", str(out / "csv")]) == 0
+    assert main(["log", "dbc", str(sample.path), "--out", str(out / "dbc")]) == 0
+    capsys.readouterr()
+    assert (out / "csv" / "controller_state.csv").is_file()
+    assert (out / "dbc" / "valves.dbc").is_file()
