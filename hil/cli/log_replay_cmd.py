@@ -8,6 +8,7 @@ import contextlib
 from typing import TYPE_CHECKING, Any
 
 from hil.cli.log_cmd import LogCommands, _common, _frame_count, _known_buses, _print, _progress
+from hil.errors import LogFileError
 
 if TYPE_CHECKING:
     import can
@@ -75,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
         _known_buses(log, args.source, "--source")
         if isinstance(dest, dict):
             _known_buses(log, list(dest), "--bus")
+            _mapped_sources(args.source, dest)
         prog = _progress(args, "replay", _frame_count(log, args.source))
         frames = with_progress(log.frames(args.source), prog, every=256)
         with contextlib.ExitStack() as stack:
@@ -94,9 +96,22 @@ def _run(args: argparse.Namespace) -> int:
                 channels=labels,
             )
         prog.done()
+    why = report.nothing_sent("mapped buses" if isinstance(dest, dict) else "replayed buses")
+    if why is not None:
+        raise LogFileError(f"nothing to replay: {why}")
     figures = report.as_dict()
     _print(args, figures, lambda: _format_replay(figures))
     return 0
+
+
+def _mapped_sources(sources: list[str] | None, dest: dict[str, str]) -> None:
+    """Refuse a ``--source`` bus without a ``--bus BUS=CHANNEL`` (none of it would be sent)."""
+    unmapped = [b for b in sources or [] if b not in dest]
+    if unmapped:
+        raise LogFileError(
+            f"--source {', '.join(unmapped)}: no --bus {unmapped[0]}=CHANNEL to send it to "
+            f"(mapped: {', '.join(dest)})"
+        )
 
 
 def _format_replay(d: dict[str, Any]) -> str:

@@ -61,6 +61,40 @@ class ReplayReport:
         """Frames left out by the direction filter."""
         return sum(b.other_direction for b in self.buses.values())
 
+    def nothing_sent(self, buses: str = "mapped buses") -> str | None:
+        """Why no frame was sent, naming the filter that left nothing; None if one was.
+
+        Parameters
+        ----------
+        buses : str
+            What the destinations' buses are called in the message (``"mapped buses"``
+            for ``--bus BUS=CHANNEL``).
+
+        Returns
+        -------
+        str or None
+            E.g. ``"the log has no tx frames on the mapped buses (sensors)"``: every frame
+            of those buses was left out by the direction filter; or they were all error
+            frames (give ``--error-frames``), or there were none.
+        """
+        if self.sent:
+            return None
+        read = {n: b for n, b in self.buses.items() if b.channel is not None}
+        if not read:
+            return "the log has no raw frames"
+        seen = [n for n, b in read.items() if b.other_direction or b.error_frames]
+        names = f"{buses} ({', '.join(seen or read)})"
+        which = "" if self.direction == "both" else f"{self.direction} "
+        errors = sum(b.error_frames for b in read.values())
+        if errors:
+            return (
+                f"the {which}frames on the {names} are all error frames ({errors}); "
+                "give --error-frames to send them"
+            )
+        if self.other_direction:
+            return f"the log has no {which}frames on the {names}"
+        return f"the log has no frames on the {names}"
+
     def as_dict(self) -> dict[str, Any]:
         """JSON figures (``max_late_s`` in seconds)."""
         return {
@@ -230,7 +264,8 @@ def parse_bus_args(specs: Iterable[str]) -> str | dict[str, str]:
     Raises
     ------
     LogFileError
-        No argument, both forms, two plain channels, an empty part or a bus given twice.
+        No argument, both forms, two plain channels, an empty (or blank) part or a bus
+        given twice.
     """
     specs = list(specs)
     if not specs:
@@ -250,9 +285,10 @@ def parse_bus_args(specs: Iterable[str]) -> str | dict[str, str]:
             )
         if not specs[0].strip():
             raise LogFileError("--bus: empty channel")
-        return specs[0]
+        return specs[0].strip()
     out: dict[str, str] = {}
-    for spec, (bus, _sep, channel) in zip(specs, pairs, strict=True):
+    for spec, (raw_bus, _sep, raw_channel) in zip(specs, pairs, strict=True):
+        bus, channel = raw_bus.strip(), raw_channel.strip()
         if not bus or not channel:
             raise LogFileError(f"--bus {spec}: expected BUS=CHANNEL, e.g. valves=vcan0")
         if bus in out:

@@ -13,8 +13,10 @@ import pytest
 from hil.cli.main import main
 from hil.errors import LogFileError
 from hil.logs.reader import open_log
-from hil.logs.replay import open_buses, parse_bus_args, replay_buses
+from hil.logs.replay import Direction, open_buses, parse_bus_args, replay_buses
 from hil.logs.writer import LogWriter
+
+from .conftest import Sample
 
 #: (bus, t_ns, id, tx) of the test log, in log order: the buses interleave.
 FRAMES = [
@@ -248,3 +250,87 @@ def test_cli_bus_errors_are_one_line(
         return
     lines = err.strip().splitlines()
     assert code == 1 and len(lines) == 1 and lines[0].startswith("error: ") and says in lines[0]
+
+
+def test_blank_parts_are_stripped_or_refused() -> None:
+    """`--bus "valves= "` was accepted: only the one-channel form was stripped."""
+    assert parse_bus_args([" vcan0 "]) == "vcan0"
+    assert parse_bus_args([" valves = vcan0 ", "sensors=vcan1"]) == {
+        "valves": "vcan0",
+        "sensors": "vcan1",
+    }
+    for bad, says in [
+        (["valves= "], "--bus valves= : expected BUS=CHANNEL"),
+        ([" =vcan0"], "expected BUS=CHANNEL"),
+        (["valves=a", " valves=b"], "bus valves given twice"),
+        ([" "], "empty channel"),
+    ]:
+        with pytest.raises(LogFileError, match=says):
+            parse_bus_args(bad)
+
+
+def test_why_nothing_was_sent(log_path: Path) -> None:
+    t = _FakeTime()
+    a = _Bus("A", t)
+
+    def run(
+        frames: list[tuple[str, can.Message]],
+        direction: Direction = "both",
+        error_frames: bool = False,
+    ) -> str | None:
+        report = replay_buses(
+            frames,
+            {"sensors": a},
+            speed=float("inf"),
+            error_frames=error_frames,
+            direction=direction,
+            clock=t.clock,
+            sleep=t.sleep,
+        )
+        return report.nothing_sent()
+
+    frames = _frames(log_path)
+    assert run(frames) is None and run(frames, direction="tx") is None
+    no_tx = [p for p in frames if p[1].arbitration_id != 0x202]  # sensors' only tx frame
+    assert run(no_tx, direction="tx") == "the log has no tx frames on the mapped buses (sensors)"
+    errors_only = [("sensors", m) for bus, m in frames if m.is_error_frame]
+    assert run(errors_only) == (
+        "the frames on the mapped buses (sensors) are all error frames (1); give "
+        "--error-frames to send them"
+    )
+    assert run(errors_only, error_frames=True) is None
+    assert run([]) == "the log has no frames on the mapped buses (sensors)"
+    assert replay_buses([], a, speed=float("inf")).nothing_sent() == "the log has no raw frames"
+    a.shutdown()
+
+
+@pytest.mark.parametrize(
+    ("extra", "says"),
+    [
+        (
+            ["--bus", "valves=a", "--source", "sensors"],
+            "--source sensors: no --bus sensors=CHANNEL to send it to (mapped: valves)",
+        ),
+        (
+            ["--bus", "sensors=b", "--direction", "tx", "--source", "sensors"],
+            "nothing to replay: the log has no tx frames on the mapped buses (sensors)",
+        ),
+        (
+            ["--bus", "valves=a", "--bus", "sensors=b", "--source", "sensors", "--direction", "tx"],
+            "nothing to replay: the log has no tx frames on the mapped buses (sensors)",
+        ),
+        (
+            ["--bus", "x", "--source", "sensors", "--direction", "tx"],
+            "nothing to replay: the log has no tx frames on the replayed buses (sensors)",
+        ),
+        (["--bus", "valves= "], "--bus valves= : expected BUS=CHANNEL, e.g. valves=vcan0"),
+    ],
+)
+def test_cli_filters_that_leave_nothing_to_send_are_errors(
+    sample: Sample, capsys: pytest.CaptureFixture[str], extra: list[str], says: str
+) -> None:
+    """They sent 0 frames and exited 0 (the sample's sensors frames are all received)."""
+    argv = ["log", "replay", str(sample.path), "--interface", "virtual", "--speed", "1000"]
+    assert main([*argv, *extra, "--json"]) == 1
+    out, err = capsys.readouterr()
+    assert out == "" and err.strip().splitlines() == [f"error: {says}"]
