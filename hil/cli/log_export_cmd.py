@@ -96,6 +96,7 @@ def _run(args: argparse.Namespace) -> int:
         elif vector is not None:
             _known_buses(log, args.bus, "--bus")
             _known_buses(log, list(given), "--channel")
+            _exported_channels(args.channel, given, args.bus)
             channels = channel_map(bus_order(log), given)
             prog = _progress(args, "export", _frame_count(log, args.bus))
             out = args.asc if vector == "asc" else args.blf
@@ -110,6 +111,17 @@ def _run(args: argparse.Namespace) -> int:
         prog.done()
     _print(args, figures, lambda: _format_export(figures))
     return 0
+
+
+def _exported_channels(specs: list[str], given: dict[str, int], buses: list[str] | None) -> None:
+    """Refuse a ``--channel`` for a bus that ``--bus`` leaves out (it was silently ignored)."""
+    if buses is None:
+        return
+    for spec, bus in zip(specs, given, strict=True):
+        if bus not in buses:
+            raise LogFileError(
+                f"--channel {spec}: bus {bus} is not exported (--bus {' '.join(buses)})"
+            )
 
 
 def _format_export(figures: dict[str, Any]) -> str:

@@ -171,6 +171,8 @@ TIME_ORIGIN_EVENT: Final = "hil log export: t = 0 s is the log's time origin"
 
 VectorFormat = Literal["asc", "blf"]
 
+_DIGITS: Final = re.compile(r"[0-9]+")
+
 
 def bus_order(log: LogFile) -> list[str]:
     """The log's buses in a stable order: the run's bus table first, then the others sorted.
@@ -198,18 +200,16 @@ def parse_channel_args(specs: Iterable[str]) -> dict[str, int]:
     Raises
     ------
     LogFileError
-        Not ``BUS=N``, ``N`` not an integer 1..`MAX_CHANNEL`, a bus given twice or two buses
-        given the same channel.
+        Not ``BUS=N``, ``N`` not ASCII digits (``[0-9]+``: no sign, space or other script's
+        digits, which `int` would take) for 1..`MAX_CHANNEL`, a bus given twice or two
+        buses given the same channel.
     """
     out: dict[str, int] = {}
     for spec in specs:
         bus, sep, number = spec.partition("=")
         if not sep or not bus or not number:
             raise LogFileError(f"--channel {spec}: expected BUS=N, e.g. valves=1")
-        try:
-            n = int(number)
-        except ValueError:
-            n = 0
+        n = int(number) if _DIGITS.fullmatch(number) else 0
         if not 1 <= n <= MAX_CHANNEL:
             raise LogFileError(f"--channel {spec}: N must be an integer 1..{MAX_CHANNEL}")
         if bus in out:

@@ -110,6 +110,7 @@ def test_every_kind_of_frame_and_the_bus_table_order(tmp_path: Path, fmt: Vector
 
 def test_channel_numbers_given_bus_filter_and_one_line_errors(tmp_path: Path) -> None:
     assert parse_channel_args(["sensors=1"]) == {"sensors": 1}
+    assert parse_channel_args(["sensors=007", "valves=255"]) == {"sensors": 7, "valves": 255}
     # given numbers are kept, the others are numbered around them
     assert channel_map(["valves", "sensors"], {"valves": 2}) == {"valves": 2, "sensors": 1}
     assert channel_map(["a", "b", "c"], {"c": 1}) == {"a": 2, "b": 3, "c": 1}
@@ -119,6 +120,13 @@ def test_channel_numbers_given_bus_filter_and_one_line_errors(tmp_path: Path) ->
         ("valves=0", "1..255"),
         ("valves=256", "1..255"),
         ("valves=x", "1..255"),
+        # int() takes these: a space, a sign, an underscore, another script's digit
+        ("valves= 2", "1..255"),
+        ("valves=2 ", "1..255"),
+        ("valves=+2", "1..255"),
+        ("valves=1_0", "1..255"),
+        ("valves=\u0663", "1..255"),  # ARABIC-INDIC DIGIT THREE
+        ("valves=\uff12", "1..255"),  # FULLWIDTH DIGIT TWO
     ]:
         with pytest.raises(LogFileError, match=says):
             parse_channel_args([bad])
@@ -161,6 +169,11 @@ def test_cli_prints_the_mapping(
         (["--blf", "{tmp}/x.blf", "--channel", "valves=1", "--channel", "sensors=1"], "already"),
         (["--blf", "{tmp}/x.blf", "--channel", "valves=300"], "1..255"),
         (["--blf", "{tmp}/x.blf", "--bus", "nope"], "--bus: no frames of bus nope"),
+        (["--asc", "{tmp}/x.asc", "--channel", "valves=\u0663"], "N must be an integer 1..255"),
+        (
+            ["--blf", "{tmp}/x.blf", "--bus", "valves", "--channel", "sensors=3"],
+            "--channel sensors=3: bus sensors is not exported (--bus valves)",
+        ),
         (["--candump", "{tmp}/x.log", "--channel", "valves=1"], "--channel: only for --asc"),
         (["--asc", "{log}"], "--asc: "),
         (["--blf", "{log}"], "--blf: "),
