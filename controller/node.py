@@ -255,6 +255,8 @@ class ControllerNode:
         self._inputs_seen: dict[tuple[bool, bool, Fault, bool, bool], Inputs] = {}
         self._duration_ns = round(scenario.duration_s * 1e9)
         self._allowance_ns = round(STARTUP_ALLOWANCE_S * 1e9)
+        self._enable_timeout_ns = round(cfg.timeouts.enable_timeout * 1e9)
+        self._t_ready_ns = 0  # when READY began (the valves were asked to enable)
         self._startup_deadline_ns = self._duration_ns + self._allowance_ns
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
         self.reset_requested = False
@@ -531,6 +533,19 @@ class ControllerNode:
             elif not valves_enabled:
                 i = next(i for i, v in enumerate(states) if v != ENABLED)
                 fault, detail = Fault.VALVE_FAULT, self._valve_detail(i)
+        elif (
+            fault is Fault.NONE
+            and self.mode is Mode.READY
+            and not valves_enabled
+            and t_ns - self._t_ready_ns > self._enable_timeout_ns
+        ):  # asked to enable, and a driver did not: why, as it says
+            i = next(i for i, v in enumerate(states) if v != ENABLED)
+            if states[i] is None:
+                name = self.status[i]
+                fault, what = Fault.VALVE_TIMEOUT, f"{name}: {_reason(vp, name)}"
+            else:
+                fault, what = Fault.VALVE_FAULT, self._valve_detail(i)
+            detail = f"{what}: not ENABLED {self._enable_timeout_ns / 1e6:g} ms after READY"
         elif fault is Fault.NONE and self.mode is Mode.FAULT:
             # what a reset needs of the valve side: every driver heard, none in FAULT or SAFE
             # (a healthy one leaves them on the disable commands FAULT sends every cycle, SAFE
@@ -649,6 +664,8 @@ class ControllerNode:
         return t_ns >= self._startup_deadline_ns
 
     def _on_transition(self, t_ns: int, mode: Mode, fault: Fault) -> None:
+        if mode is Mode.READY:
+            self._t_ready_ns = t_ns
         if mode is Mode.RUNNING:  # the scenario (and its time tau) starts here, after a reset too
             self._rows = law.initial_rows(self.n, self.params)
             self._law_k = 0

@@ -8,7 +8,8 @@
                  +--------------------------- reset (cause cleared)
 
 - WAIT_SENSORS: valves disabled, spool 0; wait until every sensor message is valid.
-- READY: every sensor valid; valves enabled at spool 0; wait until every valve reports ENABLED.
+- READY: every sensor valid; valves enabled at spool 0; wait until every valve reports ENABLED
+  (at most `timeouts.enable_timeout`, then FAULT VALVE_FAULT naming the driver that did not).
 - RUNNING: the control law drives the spools.
 - SAFE: the run is over (scenario finished or stop requested): spool 0, valves disabled.
 - FAULT: an input failed its checks (or E-stop); spool 0, valves disabled, latched until an

@@ -98,6 +98,14 @@ class TimeoutSection:
     heartbeat_timeout: float = quantity(
         "s", "-", "controller heartbeat lost", default=0.050, plausible=("1 ms", "10 s")
     )
+    # the drivers answer an enable within a cycle or two; a second is an operator's wait
+    enable_timeout: float = quantity(
+        "s",
+        "-",
+        "READY: every valve reports ENABLED within this, or VALVE_FAULT",
+        default=0.200,
+        plausible=("10 ms", "10 s"),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

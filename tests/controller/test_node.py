@@ -720,3 +720,28 @@ def test_a_reset_is_refused_while_a_driver_reports_what_keeps_it_disabled() -> N
     t_reset = next(t for t, m, _ in ctl.transitions if m == "WAIT_SENSORS" and t > 0.3)
     assert 0.9 <= t_reset <= 0.96, ctl.transitions  # the second press; the first refused
     assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
+
+
+def test_valves_that_do_not_enable_in_ready_are_a_fault_naming_why() -> None:
+    """The drivers never see the controller's heartbeat (their side): asked to enable in
+    READY, they stay DISABLED (HEARTBEAT_LOST). The controller waited in READY, its valves
+    enabled at spool 0, until the run's end; now VALVE_FAULT after ``enable_timeout``,
+    naming the driver's state and code, and the valves are disabled."""
+    from plant_emulator.valve_driver import ValveFault
+
+    emu, ctl, rec = _pair(30.0)
+    emu._stop_cause = lambda t_ns: ValveFault.HEARTBEAT_LOST  # type: ignore[method-assign]
+    try:
+        for k in range(200):
+            _step(k, emu, ctl)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.VALVE_FAULT)
+    assert ctl.fault_detail == (
+        "VALVE_STATUS_1: DISABLED (HEARTBEAT_LOST): not ENABLED 200 ms after READY"
+    )
+    t_ready = next(t for t, m, _ in ctl.transitions if m == "READY")
+    t_fault = next(t for t, m, _ in ctl.transitions if m == "FAULT")
+    assert t_fault - t_ready == pytest.approx(CFG.timeouts.enable_timeout + 0.002, abs=1e-9)
+    cmds = [v for v in _valve_frames(ctl, rec)[199] if v["name"].startswith("VALVE_CMD")]
+    assert len(cmds) == 4 and all(v["Enable"] == 0 for v in cmds)
