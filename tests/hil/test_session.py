@@ -407,41 +407,52 @@ def test_a_nodes_log_has_a_wall_clock_anchor(tmp_path: Path) -> None:
     assert run["opened_utc"].endswith("Z") and run["node"] == "controller"
 
 
-def test_the_shared_real_time_loop_rides_out_a_host_stall() -> None:
-    """A 60 ms stall of the one-process real-time loop (this VM's worst seen) mid-run: the
-    loop catches up on the missed deadlines (both nodes' cycles back to back), the run ends
-    SAFE, and the stall counts once. Skipping them (the Ratekeeper's old 10-period limit)
-    left the controller with sensor frames 60 ms old: SENSOR_TIMEOUT."""
+def _shared_loop_with_delays(
+    duration_s: float, delay_ns: Any
+) -> tuple[ControllerNode, dict[str, Any]]:
+    """The paper pair in the one-process real-time loop (`hil.session.serve_both` on
+    `shared_ratekeeper`) on a manual clock; ``delay_ns(cycle)`` is how long cycle ``cycle``
+    (from 1) takes beyond nothing: a stall, or a slow cycle. The controller and the loop's
+    figures."""
     from hil.can.membus import MemoryNetwork
     from hil.runtime.clock import ManualClock
     from hil.runtime.stats import TimingStats
     from hil.session import memory_buses, serve_both, shared_ratekeeper
 
-    duration = 0.5
-    scenario = load_scenario("paper", RIG.n_legs, duration)
-    cfg = with_changes(NodeConfig(), loop={"mode": "realtime"}, scenario={"duration": duration})
+    scenario = load_scenario("paper", RIG.n_legs, duration_s)
+    cfg = with_changes(NodeConfig(), loop={"mode": "realtime"}, scenario={"duration": duration_s})
     period = cfg.loop.period_ns
-    for stall_ms, fault in ((60, Fault.NONE), (150, Fault.SENSOR_TIMEOUT)):
-        net = MemoryNetwork()
-        emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
-        ctl = ControllerNode(
-            RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG, scenario)
+    net = MemoryNetwork()
+    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(
+        RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG, scenario)
+    )
+    clock = ManualClock()
+    cycles = [0]
+
+    def take_time() -> None:
+        cycles[0] += 1
+        clock.advance(delay_ns(cycles[0]))
+
+    try:
+        figures = serve_both(
+            emu, ctl, period, shared_ratekeeper(period, clock), TimingStats(), [take_time]
         )
-        clock = ManualClock()
-        rk = shared_ratekeeper(period, clock)
-        cycles = [0]
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    return ctl, figures
 
-        def stall(
-            clock: ManualClock = clock, ms: int = stall_ms, cycles: list[int] = cycles
-        ) -> None:
-            cycles[0] += 1
-            if cycles[0] == 100:  # RUNNING by then
-                clock.advance(ms * 1_000_000)
 
-        try:
-            figures = serve_both(emu, ctl, period, rk, TimingStats(), [stall])
-        finally:
-            close_all([*emu.buses.values(), *ctl.buses.values()])
+def test_the_shared_real_time_loop_rides_out_a_host_stall() -> None:
+    """A 60 ms stall of the one-process real-time loop (this VM's worst seen) mid-run: the
+    loop catches up on the missed deadlines (both nodes' cycles back to back), the run ends
+    SAFE, and the stall counts once. Skipping them (the Ratekeeper's old 10-period limit)
+    left the controller with sensor frames 60 ms old: SENSOR_TIMEOUT."""
+    for stall_ms, fault in ((60, Fault.NONE), (150, Fault.SENSOR_TIMEOUT)):
+        ctl, figures = _shared_loop_with_delays(
+            0.5,
+            lambda k, ms=stall_ms: ms * 1_000_000 if k == 100 else 0,  # RUNNING by then
+        )
         assert ctl.fault is fault, (stall_ms, ctl.fault_detail)
         assert figures["overruns"] == 1, stall_ms
         if fault is Fault.NONE:  # beyond CATCH_UP_S the loop skips, as it must
@@ -453,32 +464,8 @@ def test_a_shared_loop_slower_than_its_period_faults_cycle_overrun() -> None:
     loop cannot keep up, every late deadline counts, and the supervisor's budget ends the run
     in CYCLE_OVERRUN within about its 50 misses (counting a catch-up once, it ran 100 ms
     behind and ended in a SENSOR_TIMEOUT at 2.1 s instead)."""
-    from hil.can.membus import MemoryNetwork
-    from hil.runtime.clock import ManualClock
-    from hil.runtime.stats import TimingStats
-    from hil.session import memory_buses, serve_both, shared_ratekeeper
-
-    scenario = load_scenario("paper", RIG.n_legs, 3.0)
-    cfg = with_changes(NodeConfig(), loop={"mode": "realtime"}, scenario={"duration": 3.0})
-    period = cfg.loop.period_ns
-    net = MemoryNetwork()
-    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
-    ctl = ControllerNode(
-        RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG, scenario)
-    )
-    clock = ManualClock()
-    rk = shared_ratekeeper(period, clock)
-    cycles = [0]
-
-    def slow(clock: ManualClock = clock, cycles: list[int] = cycles) -> None:
-        cycles[0] += 1
-        if cycles[0] > 100:
-            clock.advance(period + period // 20)
-
-    try:
-        serve_both(emu, ctl, period, rk, TimingStats(), [slow])
-    finally:
-        close_all([*emu.buses.values(), *ctl.buses.values()])
+    period = NodeConfig().loop.period_ns
+    ctl, _ = _shared_loop_with_delays(3.0, lambda k: period + period // 20 if k > 100 else 0)
     assert ctl.fault is Fault.CYCLE_OVERRUN, ctl.fault_detail
     t_fault = next(t for t, m, _ in ctl.transitions if m == "FAULT")
     assert 0.2 < t_fault < 0.2 + 60 * period / 1e9, t_fault
