@@ -47,6 +47,7 @@ from hil.taskspace import task_controller
 
 STATE_TOPIC = "/controller/state"
 SAFE_CYCLES_BEFORE_EXIT = 5
+DISABLED = 1  # ValveState.DISABLED in VALVE_STATUS_i
 ENABLED = 2  # ValveState.ENABLED in VALVE_STATUS_i
 VALVE_FAULT_STATE = 3
 VALVE_SAFE_STATE = 4  # the driver's own stop (E-stop, heartbeat lost): left on a disable ack
@@ -252,7 +253,7 @@ class ControllerNode:
         self._load_at = tuple(leg.load_model.value_at for leg in self._legs)
         self._load_rate_at = tuple(leg.load_model.rate_at for leg in self._legs)
         # the Inputs of a cycle (immutable), one per combination seen: built once each
-        self._inputs_seen: dict[tuple[bool, bool, Fault, bool, bool], Inputs] = {}
+        self._inputs_seen: dict[tuple[bool, bool, Fault, bool, bool, bool], Inputs] = {}
         self._duration_ns = round(scenario.duration_s * 1e9)
         self._allowance_ns = round(STARTUP_ALLOWANCE_S * 1e9)
         self._enable_timeout_ns = round(cfg.timeouts.enable_timeout * 1e9)
@@ -577,7 +578,20 @@ class ControllerNode:
                 fault = Fault.ESTOP
                 detail = f"ESTOP frame lost on the {bus} bus ({_reason(parser, 'ESTOP')})"
         self._detail_now = detail
-        key = (sensors_valid, valves_enabled, fault, self._finished(t_ns), self.reset_requested)
+        ready = True  # the valve side, for WAIT_SENSORS -> READY only
+        if self.mode is Mode.WAIT_SENSORS:
+            ready = valves_valid and all(
+                v is not None and v["State"] == DISABLED and not v["FaultCode"]
+                for v in map(values, self.status)
+            )
+        key = (
+            sensors_valid,
+            valves_enabled,
+            fault,
+            self._finished(t_ns),
+            self.reset_requested,
+            ready,
+        )
         inputs = self._inputs_seen.get(key)
         if inputs is None:
             inputs = self._inputs_seen[key] = Inputs(*key)

@@ -7,9 +7,11 @@
                  |            +---------+--> FAULT (latched until reset)
                  +--------------------------- reset (cause cleared)
 
-- WAIT_SENSORS: valves disabled, spool 0; wait until every sensor message is valid.
+- WAIT_SENSORS: valves disabled, spool 0; wait until every sensor message is valid and every
+  valve driver reports DISABLED without a fault code.
 - READY: every sensor valid; valves enabled at spool 0; wait until every valve reports ENABLED
-  (at most `timeouts.enable_timeout`, then FAULT VALVE_FAULT naming the driver that did not).
+  (at most `timeouts.enable_timeout`, then FAULT VALVE_FAULT naming the driver that did not,
+  VALVE_TIMEOUT if its status is not valid).
 - RUNNING: the control law drives the spools.
 - SAFE: the run is over (scenario finished or stop requested): spool 0, valves disabled.
 - FAULT: an input failed its checks (or E-stop); spool 0, valves disabled, latched until an
@@ -62,7 +64,9 @@ class Inputs:
     """What the state machine looks at each cycle.
 
     ``fault`` is the first fault detected this cycle (`Fault.NONE` if none); ``sensors_valid``
-    and ``valves_enabled`` are the parsers' debounced validity and the valves' reported state.
+    and ``valves_enabled`` are the parsers' debounced validity and the valves' reported state;
+    ``valves_ready``: every valve driver heard and DISABLED with no fault code (what READY's
+    enable commands need: a driver in SAFE or FAULT leaves it only on a disable command).
     """
 
     sensors_valid: bool
@@ -70,6 +74,7 @@ class Inputs:
     fault: Fault = Fault.NONE
     finished: bool = False
     reset: bool = False
+    valves_ready: bool = True
 
 
 def transition(mode: Mode, latched: Fault, inputs: Inputs) -> tuple[Mode, Fault]:
@@ -87,7 +92,8 @@ def transition(mode: Mode, latched: Fault, inputs: Inputs) -> tuple[Mode, Fault]
     if mode is Mode.WAIT_SENSORS:
         if inputs.finished:  # never started: the run's time (and start-up allowance) is up
             return Mode.SAFE, Fault.NONE
-        return (Mode.READY if inputs.sensors_valid else Mode.WAIT_SENSORS), Fault.NONE
+        ready = inputs.sensors_valid and inputs.valves_ready
+        return (Mode.READY if ready else Mode.WAIT_SENSORS), Fault.NONE
     if mode is Mode.READY:
         if inputs.finished:
             return Mode.SAFE, Fault.NONE

@@ -730,7 +730,12 @@ def test_valves_that_do_not_enable_in_ready_are_a_fault_naming_why() -> None:
     from plant_emulator.valve_driver import ValveFault
 
     emu, ctl, rec = _pair(30.0)
-    emu._stop_cause = lambda t_ns: ValveFault.HEARTBEAT_LOST  # type: ignore[method-assign]
+    own_view = emu._stop_cause
+
+    def deaf_once_ready(t_ns: int) -> ValveFault:  # ready in WAIT_SENSORS, deaf from READY
+        return ValveFault.HEARTBEAT_LOST if ctl.mode is Mode.READY else own_view(t_ns)
+
+    emu._stop_cause = deaf_once_ready  # type: ignore[method-assign]
     try:
         for k in range(200):
             _step(k, emu, ctl)
@@ -745,3 +750,34 @@ def test_valves_that_do_not_enable_in_ready_are_a_fault_naming_why() -> None:
     assert t_fault - t_ready == pytest.approx(CFG.timeouts.enable_timeout + 0.002, abs=1e-9)
     cmds = [v for v in _valve_frames(ctl, rec)[199] if v["name"].startswith("VALVE_CMD")]
     assert len(cmds) == 4 and all(v["Enable"] == 0 for v in cmds)
+
+
+def test_ready_waits_for_every_driver_disabled_without_a_fault_code() -> None:
+    """A controller started (or restarted) while the drivers are still SAFE from a lost
+    heartbeat: WAIT_SENSORS' disable commands must bring them to DISABLED before READY
+    asks them to enable (a driver leaves SAFE only on a disable command; entering READY at
+    once left them SAFE and the run in VALVE_FAULT after enable_timeout)."""
+    cfg = with_changes(CFG, timeouts={"valve_watchdog": 0.5})  # the heartbeat rule acts first
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 30.0)
+    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+    first = ControllerNode(RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG))
+    second = None
+    try:
+        for k in range(60):
+            _step(k, emu, first)
+        assert first.mode is Mode.RUNNING
+        close_all(first.buses.values())  # the controller process dies
+        for k in range(60, 100):  # 80 ms: past heartbeat_timeout, within the watchdog
+            emu.cycle(k, k * PERIOD)
+        assert {(d.state.name, d.fault.name) for d in emu.drivers} == {("SAFE", "HEARTBEAT_LOST")}
+        second = ControllerNode(
+            RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG)
+        )
+        for k in range(100, 200):
+            _step(k, emu, second)
+    finally:
+        close_all([*emu.buses.values(), *(second.buses.values() if second else [])])
+    assert (second.mode, second.fault) == (Mode.RUNNING, Fault.NONE), second.transitions
+    modes = [m for _, m, _ in second.transitions]
+    assert modes[:3] == ["WAIT_SENSORS", "READY", "RUNNING"]

@@ -187,7 +187,10 @@ def test_listen_only_controller_decodes_and_checks_but_never_transmits() -> None
     assert not [f for f in rec.frames if f[3]]  # nothing transmitted, nothing logged as tx
     assert ctl.frames_received > 30 * 8  # every sensor and status frame was read and checked
     assert ctl.rejected == {}
-    assert ctl.mode is Mode.READY  # it would enable the valves: the sensors are all valid
+    assert ctl.parser["sensors"].valid  # every sensor (and ESTOP) valid, and yet:
+    # no heartbeat goes out, so the drivers report HEARTBEAT_LOST and the controller waits
+    assert ctl.mode is Mode.WAIT_SENSORS
+    assert {(d.state.name, d.fault.name) for d in emu.drivers} == {("DISABLED", "HEARTBEAT_LOST")}
     assert emu.counters.frames_received == 0
 
 
