@@ -241,6 +241,8 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid TOML ({err})") from err
     except UnicodeDecodeError as err:
         raise ConfigError(f"{path}: not UTF-8 text (TOML files are UTF-8)") from err
+    except ValueError as err:  # tomllib's own: an integer of over 4300 digits
+        raise ConfigError(f"{path}: not valid TOML ({str(err)[:120]})") from err
     except OSError as err:
         raise ConfigError(f"{path}: cannot read ({err.strerror})") from err
 

@@ -135,6 +135,16 @@ class RealtimeSection:
     lock_memory: bool = False
     freeze_gc: bool = True
 
+    def validate(self) -> None:
+        """Linux's ranges: SCHED_FIFO priorities 1..99 (0: off), CPUs 0..1023."""
+        if not 0 <= self.fifo_priority <= 99:
+            raise ConfigError(
+                f"fifo_priority: must be 0 (off) or 1..99, got {str(self.fifo_priority)[:40]}"
+            )
+        bad = next((c for c in self.cpu_affinity if not 0 <= c <= 1023), None)
+        if bad is not None:
+            raise ConfigError(f"cpu_affinity: CPUs are 0..1023, got {str(bad)[:40]}")
+
 
 @dataclass(frozen=True, kw_only=True)
 class Limits:
@@ -303,6 +313,8 @@ def load_node_config(path: str | Path) -> NodeConfig:
         raise ConfigError(f"{p}: not valid TOML ({err})") from err
     except UnicodeDecodeError as err:
         raise ConfigError(f"{p}: not UTF-8 text (TOML files are UTF-8)") from err
+    except ValueError as err:  # tomllib's own: an integer of over 4300 digits
+        raise ConfigError(f"{p}: not valid TOML ({str(err)[:120]})") from err
     except OSError as err:
         raise ConfigError(f"{p}: cannot read ({err.strerror})") from err
     return load_dataclass(NodeConfig, data, p.name)

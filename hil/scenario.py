@@ -258,6 +258,8 @@ def load_scenario(name_or_path: str, n_legs: int = 4, duration_s: float | None =
         raise ConfigError(f"{p}: not valid TOML ({err})") from err
     except UnicodeDecodeError as err:
         raise ConfigError(f"{p}: not UTF-8 text (TOML files are UTF-8)") from err
+    except ValueError as err:  # tomllib's own: an integer of over 4300 digits
+        raise ConfigError(f"{p}: not valid TOML ({str(err)[:120]})") from err
     where = p.name
     known = {"name", "duration", "default", "legs", "task"}
     unknown = sorted(set(data) - known)

@@ -205,11 +205,12 @@ def parse_channel_args(specs: Iterable[str]) -> dict[str, int]:
         buses given the same channel.
     """
     out: dict[str, int] = {}
-    for spec in specs:
-        bus, sep, number = spec.partition("=")
+    for given in specs:
+        spec = given if len(given) <= 60 else given[:57] + "..."  # as the messages show it
+        bus, sep, number = given.partition("=")
         if not sep or not bus or not number:
             raise LogFileError(f"--channel {spec}: expected BUS=N, e.g. valves=1")
-        n = int(number) if _DIGITS.fullmatch(number) else 0
+        n = int(number) if _DIGITS.fullmatch(number) and len(number) <= 3 else 0
         if not 1 <= n <= MAX_CHANNEL:
             raise LogFileError(f"--channel {spec}: N must be an integer 1..{MAX_CHANNEL}")
         if bus in out:

@@ -135,8 +135,9 @@ def recorded_config(log: LogFile) -> tuple[NodeConfig, RigParams]:
         for name, data in attachments.items():
             if name.startswith("override-"):
                 rig_data = merge(rig_data, tomllib.loads(data.decode()))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        raise LogFileError(f"{log.path}: the attached rig parameters do not read: {err}") from err
+    except ValueError as err:  # not UTF-8, not TOML, an integer tomllib will not convert
+        msg = str(err)[:120]
+        raise LogFileError(f"{log.path}: the attached rig parameters do not read: {msg}") from err
     rig = load_dataclass(RigParams, rig_data, "recorded rig")
     return cfg, rig
 

@@ -43,7 +43,7 @@ def _set_fifo(priority: int) -> RealtimeReport:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except PermissionError:
         return RealtimeReport(name, False, "permission denied (needs root or CAP_SYS_NICE)")
-    except (OSError, AttributeError, ValueError) as err:
+    except (OSError, AttributeError, ValueError, OverflowError) as err:
         return RealtimeReport(name, False, f"not applied: {err}")
     return RealtimeReport(name, True, "applied")
 
@@ -52,7 +52,7 @@ def _set_affinity(cpus: tuple[int, ...]) -> RealtimeReport:
     name = f"CPU affinity {','.join(map(str, cpus))}"
     try:
         os.sched_setaffinity(0, set(cpus))
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, OverflowError) as err:
         return RealtimeReport(name, False, f"not applied: {err}")
     return RealtimeReport(name, True, "applied")
 

@@ -4,6 +4,7 @@ naming the key."""
 from __future__ import annotations
 
 import dataclasses
+import re
 import typing
 from pathlib import Path
 from typing import Any
@@ -178,3 +179,25 @@ def test_unit_slips_in_a_node_file(tmp_path: Path, text: str, expected: str) -> 
     with pytest.raises(ConfigError) as exc:
         load_node_config(p)
     assert str(exc.value) == expected
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        ("[realtime]\nfifo_priority = 500\n", "realtime.fifo_priority: must be 0 (off) or 1..99"),
+        ("[realtime]\nfifo_priority = -1\n", "realtime.fifo_priority: must be 0 (off) or 1..99"),
+        ("[realtime]\nfifo_priority = 1" + "0" * 400 + "\n", "fifo_priority: must be 0"),
+        ("[realtime]\ncpu_affinity = [0, 4096]\n", "realtime.cpu_affinity: CPUs are 0..1023"),
+        ("[timeouts]\nheartbeat_timeout = 1" + "0" * 4400 + "\n", "not valid TOML"),
+    ],
+)
+def test_real_time_ranges_and_huge_numbers_are_one_line_errors(
+    tmp_path: Path, text: str, says: str
+) -> None:
+    """A priority of 500 loaded and was then only 'not applied'; a 400-digit one was an
+    OverflowError traceback, and a 4400-digit integer tomllib's ValueError."""
+    p = tmp_path / "node.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(says)) as err:
+        load_node_config(p)
+    assert "\n" not in str(err.value) and len(str(err.value)) < 300

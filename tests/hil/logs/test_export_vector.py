@@ -127,9 +127,11 @@ def test_channel_numbers_given_bus_filter_and_one_line_errors(tmp_path: Path) ->
         ("valves=1_0", "1..255"),
         ("valves=\u0663", "1..255"),  # ARABIC-INDIC DIGIT THREE
         ("valves=\uff12", "1..255"),  # FULLWIDTH DIGIT TWO
+        ("valves=" + "1" * 5000, "1..255"),  # int() refuses over 4300 digits: a traceback
     ]:
-        with pytest.raises(LogFileError, match=says):
+        with pytest.raises(LogFileError, match=says) as err:
             parse_channel_args([bad])
+        assert len(str(err.value)) < 200
     with pytest.raises(LogFileError, match="channel 4 is already bus a's"):
         parse_channel_args(["a=4", "b=4"])
     with pytest.raises(LogFileError, match="bus a given twice"):
