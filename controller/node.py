@@ -39,7 +39,7 @@ from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
 from hil.errors import HilError
 from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
-from hil.nodeconfig import NodeConfig, check_overrun_limits
+from hil.nodeconfig import NodeConfig, check_overrun_limits, check_timeouts
 from hil.runtime.overruns import OverrunWindow
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.scenario import STARTUP_ALLOWANCE_S, Scenario
@@ -274,6 +274,7 @@ class ControllerNode:
         self.transitions: list[tuple[float, str, str]] = []
         self.overruns = 0  # the loop's total, on the heartbeat
         check_overrun_limits(cfg.limits, cfg.loop.rate)  # also for configs built in code
+        check_timeouts(cfg.timeouts, cfg.loop.rate)
         self._overrun_window = OverrunWindow(round(cfg.limits.overrun_window * 1e9))
         #: Missed deadlines the safety supervisor counts (within ``limits.overrun_window``).
         self.overruns_counted = 0

@@ -38,13 +38,14 @@ class BusesSection:
 class LoopSection:
     """The control loop."""
 
-    # the range `validate` enforces (also on --rate); here it gives the unit hint ("0.5 Hz")
+    # the range `validate` enforces (also on --rate); here it gives the unit hint ("0.5 Hz");
+    # below 10 Hz no timeout within its own range (at most 1 s) spans a few periods
     rate: float = quantity(
         "Hz",
         "f_s",
         "docs/can.md: 500 Hz fits two classic buses",
         default=500.0,
-        plausible=("1 Hz", "10 kHz"),
+        plausible=("10 Hz", "10 kHz"),
     )
     mode: TimingMode = "realtime"
     # a peer's step takes microseconds to seconds (slow VMs: tens of ms); an hour is no wait
@@ -67,8 +68,8 @@ class LoopSection:
 
     def validate(self) -> None:
         """The rate must give an integer number of microseconds per period."""
-        if not 1.0 <= self.rate <= 10_000.0:
-            raise ConfigError(f"rate: must be 1 Hz .. 10 kHz, got {self.rate:g} Hz")
+        if not 10.0 <= self.rate <= 10_000.0:
+            raise ConfigError(f"rate: must be 10 Hz .. 10 kHz, got {self.rate:g} Hz")
         if self.transport_delay not in (0, 1, 2):
             raise ConfigError(f"transport_delay: must be 0, 1 or 2, got {self.transport_delay}")
 
@@ -262,8 +263,10 @@ class NodeConfig:
     scenario always runs coupled)."""
 
     def validate(self) -> None:
-        """Checks across sections: `check_overrun_limits`; the delay compensation's range."""
+        """Checks across sections: `check_overrun_limits`, `check_timeouts`; the delay
+        compensation's range."""
         check_overrun_limits(self.limits, self.loop.rate)
+        check_timeouts(self.timeouts, self.loop.rate)
         if not 0 <= self.delay_compensation <= MAX_DELAY_COMPENSATION:
             raise ConfigError(
                 f"delay_compensation: must be 0..{MAX_DELAY_COMPENSATION} samples, "
@@ -274,6 +277,31 @@ class NodeConfig:
 #: As `controller.discrete.MAX_DELAY_SAMPLES` (not imported: the config loads without the
 #: control stack).
 MAX_DELAY_COMPENSATION = 10
+
+
+def check_timeouts(timeouts: TimeoutSection, rate_hz: float) -> None:
+    """The timeouts against the loop period: ``sensor_timeout`` and ``valve_watchdog`` longer
+    than one period (the frames they judge come once a period: shorter, every frame is stale
+    before the next), ``enable_timeout`` at least two (the drivers answer within one).
+
+    Raises
+    ------
+    ConfigError
+        Naming the key, its value, the period and the rate.
+    """
+    period_s = 1.0 / rate_hz
+    rules = (
+        ("sensor_timeout", timeouts.sensor_timeout, 1.0),
+        ("valve_watchdog", timeouts.valve_watchdog, 1.0),
+        ("enable_timeout", timeouts.enable_timeout, 2.0),
+    )
+    for key, value_s, periods in rules:
+        if not value_s > periods * period_s:
+            need = "longer than the loop period" if periods == 1.0 else "over two loop periods"
+            raise ConfigError(
+                f"timeouts.{key}: {value_s * 1e3:g} ms is not {need} ({period_s * 1e3:g} ms "
+                f"at {rate_hz:g} Hz); set a few periods, e.g. {2.5 * periods * period_s * 1e3:g} ms"
+            )
 
 
 def check_overrun_limits(limits: Limits, rate_hz: float) -> None:
@@ -339,6 +367,7 @@ __all__ = [
     "LoopSection",
     "NodeConfig",
     "check_overrun_limits",
+    "check_timeouts",
     "load_node_config",
     "with_changes",
 ]

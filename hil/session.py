@@ -278,8 +278,12 @@ def run_embedded(
     emu_buses = memory_buses(net, "emulator")
     ctl_buses = memory_buses(net, "controller")
     recs = recorders or {}
-    emu = EmulatorNode(rig, cfg, scenario, emu_buses, recs.get("emulator"), faults)
-    ctl = ControllerNode(rig, cfg, scenario, ctl_buses, params, recs.get("controller"))
+    try:  # a node that refuses its configuration leaves no bus open behind its one line
+        emu = EmulatorNode(rig, cfg, scenario, emu_buses, recs.get("emulator"), faults)
+        ctl = ControllerNode(rig, cfg, scenario, ctl_buses, params, recs.get("controller"))
+    except BaseException:
+        close_all([*emu_buses.values(), *ctl_buses.values()])
+        raise
     # what is alive now (databases, designs, nodes) lives for the run: freeze it, so that the
     # collector's full passes in the loop do not walk it again and again (docs/performance.md)
     gc.collect()

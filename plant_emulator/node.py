@@ -36,7 +36,7 @@ from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
 from hil.errors import ConfigError
-from hil.nodeconfig import NodeConfig
+from hil.nodeconfig import NodeConfig, check_timeouts
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.scenario import STARTUP_ALLOWANCE_S, Scenario
 from plant_emulator.faults import FaultPlan
@@ -146,6 +146,7 @@ class EmulatorNode:
         #: controller's own ESTOP receiver has them.
         self.panel = Parser(self.db["valves"], ["ESTOP"], loop_period_s=self.period_s)
         self.estop_id = self.db["valves"].get_message_by_name("ESTOP").frame_id
+        check_timeouts(cfg.timeouts, cfg.loop.rate)  # also for configs built in code
         self.heartbeat_timeout_ns = round(cfg.timeouts.heartbeat_timeout * 1e9)
         hb_interval_ns = self.hb_every * self.period_ns  # the controller's heartbeat spacing
         if self.heartbeat_timeout_ns < 2 * hb_interval_ns:

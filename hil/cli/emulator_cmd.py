@@ -7,6 +7,7 @@ import argparse
 from hil.cli.node_args import add_node_options, node_config
 from hil.cli.nodes_common import serve
 from hil.config import RigParams
+from hil.runtime.loop import close_all
 from hil.runtime.recorder import Recorder
 from hil.session import load_inputs, open_node_buses
 from plant_emulator.faults import KINDS, FaultPlan
@@ -39,7 +40,11 @@ def _run(args: argparse.Namespace) -> int:
 
     def make(rig: RigParams, rec: Recorder) -> EmulatorNode:
         buses = open_node_buses(cfg, "emulator")
-        return EmulatorNode(rig, cfg, scenario, buses, rec, faults)
+        try:
+            return EmulatorNode(rig, cfg, scenario, buses, rec, faults)
+        except BaseException:  # a refused configuration: no bus left open
+            close_all(buses.values())
+            raise
 
     return serve(
         "emulator",

@@ -15,7 +15,7 @@ from typing import Any
 
 from hil.can.bus import BusConfig
 from hil.errors import ConfigError
-from hil.nodeconfig import NodeConfig, load_node_config, with_changes
+from hil.nodeconfig import NodeConfig, check_timeouts, load_node_config, with_changes
 from hil.scenario import check_duration_s
 
 
@@ -136,6 +136,7 @@ def node_config(args: argparse.Namespace) -> NodeConfig:
     if getattr(args, "plant", None):
         cfg = with_changes(cfg, plant=args.plant)
     cfg.loop.validate()
+    check_timeouts(cfg.timeouts, cfg.loop.rate)  # --rate against the file's timeouts
     return cfg
 
 

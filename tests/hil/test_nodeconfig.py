@@ -122,7 +122,13 @@ def test_timing_values_have_ranges_and_the_defaults_lie_inside() -> None:
 #: Other values the cross-section rules need at a range's ends (overrun window within the
 #: rate, a non-empty soft stroke window).
 _COMPANIONS: dict[str, dict[str, dict[str, Any]]] = {
-    "loop.rate": {"limits": {"overrun_window": 0.0}},
+    "loop.rate": {
+        "limits": {"overrun_window": 0.0},
+        "timeouts": {"sensor_timeout": 0.5, "valve_watchdog": 0.5, "enable_timeout": 1.0},
+    },
+    # the shortest timeouts need the fastest loop: longer than its period (check_timeouts)
+    "timeouts.sensor_timeout": {"loop": {"rate": 10_000.0}},
+    "timeouts.valve_watchdog": {"loop": {"rate": 10_000.0}},
     "limits.stroke_min": {"limits": {"stroke_max": 20.0, "stroke_margin": 0.0}},
     "limits.stroke_max": {"limits": {"stroke_min": -20.0, "stroke_margin": 0.0}},
     "limits.stroke_margin": {"limits": {"stroke_min": -20.0, "stroke_max": 20.0}},
@@ -201,3 +207,36 @@ def test_real_time_ranges_and_huge_numbers_are_one_line_errors(
     with pytest.raises(ConfigError, match=re.escape(says)) as err:
         load_node_config(p)
     assert "\n" not in str(err.value) and len(str(err.value)) < 300
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        ('[loop]\nrate = "100 Hz"\n', "timeouts.sensor_timeout: 5 ms is not longer than the loop"),
+        (
+            '[loop]\nrate = "100 Hz"\n[timeouts]\nsensor_timeout = "25 ms"\n',
+            "timeouts.valve_watchdog: 10 ms is not longer than the loop period (10 ms at 100 Hz)",
+        ),
+        (
+            '[loop]\nrate = "100 Hz"\n[timeouts]\nsensor_timeout = "25 ms"\n'
+            'valve_watchdog = "50 ms"\nenable_timeout = "15 ms"\n',
+            "timeouts.enable_timeout: 15 ms is not over two loop periods (10 ms at 100 Hz)",
+        ),
+    ],
+)
+def test_timeouts_shorter_than_the_loop_period_are_refused(
+    tmp_path: Path, text: str, says: str
+) -> None:
+    """At 100 Hz the default 5 ms sensor timeout judged every frame stale before the next:
+    the run waited in WAIT_SENSORS for its whole time and said OK."""
+    p = tmp_path / "node.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(says)):
+        load_node_config(p)
+
+
+def test_the_rate_flag_is_checked_against_the_timeouts() -> None:
+    from hil.cli.main import main
+
+    assert main(["run", "--rate", "100", "--duration", "0.1", "--no-log"]) == 1
+    assert main(["run", "--rate", "250", "--duration", "0.1", "--no-log"]) == 0

@@ -336,6 +336,10 @@ def test_a_fault_keeps_its_cause_under_an_estop() -> None:
         close_all(buses.values())
 
 
+#: Sensor and command timeouts that also suit a 40 Hz loop (longer than its 25 ms period).
+SLOW_OK = {"sensor_timeout": 0.06, "valve_watchdog": 0.06}
+
+
 def test_a_heartbeat_timeout_shorter_than_two_heartbeats_is_refused() -> None:
     """``heartbeat_timeout = "2 ms"`` (within its plausible range) made every run end at once
     in VALVE_FAULT (SAFE, HEARTBEAT_LOST): the drivers timed out between two heartbeats."""
@@ -344,11 +348,15 @@ def test_a_heartbeat_timeout_shorter_than_two_heartbeats_is_refused() -> None:
     scenario = load_scenario("paper", RIG.n_legs, 1.0)
     try:
         for timeout_s, rate in ((0.002, 500.0), (0.019, 500.0), (0.030, 40.0)):
-            cfg = with_changes(CFG, timeouts={"heartbeat_timeout": timeout_s}, loop={"rate": rate})
+            cfg = with_changes(
+                CFG, timeouts={"heartbeat_timeout": timeout_s, **SLOW_OK}, loop={"rate": rate}
+            )
             with pytest.raises(ConfigError, match=r"timeouts\.heartbeat_timeout: .* less than two"):
                 EmulatorNode(RIG, cfg, scenario, buses)
         for timeout_s, rate in ((0.020, 500.0), (0.050, 40.0)):
-            cfg = with_changes(CFG, timeouts={"heartbeat_timeout": timeout_s}, loop={"rate": rate})
+            cfg = with_changes(
+                CFG, timeouts={"heartbeat_timeout": timeout_s, **SLOW_OK}, loop={"rate": rate}
+            )
             EmulatorNode(RIG, cfg, scenario, buses)
     finally:
         close_all(buses.values())
