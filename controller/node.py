@@ -564,6 +564,13 @@ class ControllerNode:
                 if any(codes):
                     i = next(i for i, c in enumerate(codes) if c)
                     fault, detail = Fault.VALVE_FAULT, self._valve_detail(i)
+            budget = self.cfg.limits.overrun_budget
+            if fault is Fault.NONE and self.overruns_counted > budget:
+                # the missed deadlines still in the window: RUNNING would fault again at once
+                window = self.cfg.limits.overrun_window
+                within = f"within {window:g} s" if window else "since the start (restart)"
+                fault = Fault.CYCLE_OVERRUN
+                detail = f"{self.overruns_counted} missed deadlines {within}, budget {budget}"
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
         # (the DBC: a lost ESTOP frame counts as STOP); before that it only blocks start-up
         stop_s, stop_v = _signal(sp, "ESTOP", "StopRequest"), _signal(vp, "ESTOP", "StopRequest")

@@ -781,3 +781,34 @@ def test_ready_waits_for_every_driver_disabled_without_a_fault_code() -> None:
     assert (second.mode, second.fault) == (Mode.RUNNING, Fault.NONE), second.transitions
     modes = [m for _, m, _ in second.transitions]
     assert modes[:3] == ["WAIT_SENSORS", "READY", "RUNNING"]
+
+
+def test_a_reset_waits_until_the_missed_deadlines_have_left_the_window() -> None:
+    """CYCLE_OVERRUN (5 misses on consecutive cycles, budget 3, window 0.1 s): a reset
+    pressed while they are still in the window is refused (RUNNING would fault again at
+    once: READY -> FAULT in the same cycle); one pressed after the window has passed starts
+    the run again."""
+    from hil.can.packer import Packer
+
+    cfg = with_changes(CFG, limits={"overrun_budget": 3, "overrun_window": 0.1})
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 30.0)
+    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG))
+    panel, packer = net.bus("valves"), Packer(ctl.db["valves"])
+    refused = []
+    try:
+        for k in range(400):
+            ctl.note_overruns(min(max(k - 59, 0), 5))  # misses at cycles 60..64 (0.12 s)
+            if k % 10 == 0:  # presses at 0.16-0.18 s (in the window) and 0.5-0.52 s
+                press = 80 <= k < 90 or 250 <= k < 260
+                panel.send(packer.pack("CTRL_RESET", {"ResetRequest": int(press)}, k * PERIOD))
+            _step(k, emu, ctl)
+            if k == 85:
+                refused.append((ctl.mode, ctl._detail_now))
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values(), panel])
+    assert refused == [(Mode.FAULT, "5 missed deadlines within 0.1 s, budget 3")]
+    modes = [m for _, m, _ in ctl.transitions]
+    assert modes.count("FAULT") == 1 and modes.count("RUNNING") == 2, ctl.transitions
+    assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
