@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 from hil.cli.log_cmd import LogCommands, _common, _decoder, _output_file, _print, _progress
+from hil.errors import LogFileError
 
 
 def add_subparser(cmds: LogCommands) -> None:
@@ -29,6 +30,8 @@ def _run(args: argparse.Namespace) -> int:
     from hil.logs.decode import compare, decode_log
     from hil.logs.reader import open_log
 
+    if args.compare and args.out:
+        raise LogFileError("--out: --compare writes no JSON lines, only its verdict")
     _output_file(args.out, args.file, "--out")
     with open_log(args.file) as log:
         decoder = _decoder(args, log)

@@ -83,6 +83,11 @@ def _run(args: argparse.Namespace) -> int:
             "--dbc: export --csv writes the decoded topics as the run logged them; to decode "
             "with another DBC use `hil log decode --dbc BUS=FILE`"
         )
+    if args.csv is not None and args.bus:
+        raise LogFileError(
+            "--bus: export --csv writes every topic (a decoded message's CSV is its bus's); "
+            "--bus picks the buses of --candump/--asc/--blf"
+        )
     if args.csv is None and args.dbc:
         raise LogFileError("--dbc: --candump/--asc/--blf write the raw frames, no DBC is used")
     if args.channel and vector is None:

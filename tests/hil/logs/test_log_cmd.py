@@ -221,3 +221,22 @@ def test_dbc_for_one_bus_keeps_the_other_buses_attached_dbc(
     csv = ["log", "export", "--csv", str(tmp_path / "c"), "--dbc", f"valves={VALVES_DBC}"]
     assert main([*csv, str(sample.path)]) == 1
     assert "--dbc: export --csv writes the decoded topics" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["export", "--csv", "{tmp}/csv", "--bus", "valves"], "--bus: export --csv writes every"),
+        (["decode", "--compare", "--out", "{tmp}/x.jsonl"], "--out: --compare writes no JSON"),
+    ],
+)
+def test_options_the_command_would_ignore_are_refused(
+    sample: Sample, tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], says: str
+) -> None:
+    """Both exited 0: --csv exported every topic whatever --bus said; --compare never wrote
+    the --out file."""
+    args = [a.format(tmp=tmp_path) for a in argv]
+    assert main(["log", *args, str(sample.path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0]
+    assert not (tmp_path / "csv").exists() and not (tmp_path / "x.jsonl").exists()
