@@ -16,7 +16,7 @@ from typing import Final
 
 from cantools.database.can import Database, Message, Signal
 
-from hil.can.database import _NO_NODE, bus_name, physical_to_raw_bounds, raw_limits
+from hil.can.database import NO_NODE, bus_name, physical_to_raw_bounds, raw_limits
 from hil.errors import DbcError
 
 #: Legs of the rig; a per-leg message ``NAME_{leg}`` is ``NAME_1`` .. ``NAME_4``.
@@ -185,7 +185,7 @@ def _contract_findings(
             continue
         src, m = messages[name]
         where = f"{src}: message {name} (0x{m.frame_id:X})"
-        senders = [s for s in m.senders if s != _NO_NODE]
+        senders = [s for s in m.senders if s != NO_NODE]
         if sent and _CTRL not in senders:
             out.append(f"{where}: sent by {', '.join(senders) or 'no node'}, expected {_CTRL}")
         elif not sent and _CTRL in senders:

@@ -51,7 +51,8 @@ RESOLUTION_LIMITS: Final[dict[str, float]] = {
     "%": 0.1,  # spool stroke
     "Pa": 1e4,  # pressure: 0.1 bar
 }
-_NO_NODE: Final = "Vector__XXX"
+#: cantools' name for "no node" in senders and receivers (the DBC's placeholder).
+NO_NODE: Final = "Vector__XXX"
 
 
 @dataclass(frozen=True)
@@ -168,7 +169,7 @@ def bus_name(db: Database) -> str | None:
 def frame_spec(db: Database, message: Message) -> FrameSpec:
     """Resolve the project's attributes of ``message`` (see the module docstring)."""
     cycle_ms = attribute(db, message, "GenMsgCycleTime")
-    receivers = sorted({r for s in message.signals for r in s.receivers if r != _NO_NODE})
+    receivers = sorted({r for s in message.signals for r in s.receivers if r != NO_NODE})
     return FrameSpec(
         name=message.name,
         frame_id=message.frame_id,
@@ -179,7 +180,7 @@ def frame_spec(db: Database, message: Message) -> FrameSpec:
         control_relevant=bool(attribute(db, message, "ControlRelevant") in (None, 1)),
         e2e_profile=str(attribute(db, message, "E2EProfile") or "NONE"),
         e2e_data_id=int(attribute(db, message, "E2EDataID") or 0),
-        senders=tuple(s for s in message.senders if s != _NO_NODE),
+        senders=tuple(s for s in message.senders if s != NO_NODE),
         receivers=tuple(receivers),
     )
 
@@ -265,7 +266,7 @@ def _check_e2e_layout(message: Message, where: str) -> list[str]:
 def _check_signal(message: Message, s: Signal, where: str) -> list[str]:
     out: list[str] = []
     here = f"{where}: signal {s.name}"
-    if not [r for r in s.receivers if r != _NO_NODE]:
+    if not [r for r in s.receivers if r != NO_NODE]:
         out.append(f"{here}: no receiver")
     if s.is_float:
         out.append(f"{here}: float signals are not supported by the hil packer")
