@@ -138,8 +138,9 @@ def _format_export(figures: dict[str, Any]) -> str:
             f"{b} -> channel {n} ({figures['frames'][b]} frames)"
             for b, n in figures["channels"].items()
         )
+        start = "" if figures["start_utc"] is None else f"; t = 0 is {figures['start_utc']}"
         return (
             f"wrote {figures['total']} frames to {figures['out']} "
-            f"({figures['format'].upper()}): {mapping}"
+            f"({figures['format'].upper()}): {mapping}{start}"
         )
     return f"wrote {figures['frames']} frames to {figures['out']}"

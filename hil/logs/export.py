@@ -18,6 +18,7 @@ import json
 import re
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any, Final, Literal
 
@@ -264,6 +265,8 @@ class VectorExport:
     format: VectorFormat
     channels: dict[str, int] = field(default_factory=dict)
     frames: dict[str, int] = field(default_factory=dict)
+    #: The file's start (its header date, the log's t = 0) [Unix ms]; None without one.
+    start_unix_ms: int | None = None
 
     @property
     def total(self) -> int:
@@ -278,7 +281,32 @@ class VectorExport:
             "channels": self.channels,
             "frames": self.frames,
             "total": self.total,
+            "start_utc": None if self.start_unix_ms is None else utc_text(self.start_unix_ms),
         }
+
+
+def utc_text(unix_ms: int) -> str:
+    """``2026-12-15T08:01:02.345Z`` for a Unix time in ms."""
+    seconds, ms = divmod(unix_ms, 1000)
+    return datetime.fromtimestamp(seconds, UTC).strftime("%Y-%m-%dT%H:%M:%S") + f".{ms:03d}Z"
+
+
+class _AscWriter(can.ASCWriter):
+    """python-can's ASC writer with its header dated at the run's start, not at export time.
+
+    `can.ASCWriter` dates its ``date`` line at ``datetime.now()`` and its ``Begin
+    Triggerblock`` line at the first event's time, which is 0 (1970) for times counted from
+    the log's t = 0. Both lines go through ``_format_header_datetime`` (python-can 4.4-4.6;
+    tests/hil/logs/test_export_vector.py reads the dates back), given the start here instead.
+    Like python-can, the date is local time, the way its `can.ASCReader` reads it.
+    """
+
+    def __init__(self, file: str | Path, start_unix_ms: int | None) -> None:
+        self._start = None if start_unix_ms is None else datetime.fromtimestamp(start_unix_ms / 1e3)
+        super().__init__(file)
+
+    def _format_header_datetime(self, dt: datetime) -> str:
+        return super()._format_header_datetime(dt if self._start is None else self._start)
 
 
 def export_vector(
@@ -297,6 +325,10 @@ def export_vector(
     format's error frame (ASC ``ErrorFrame`` without identifier, data or direction; BLF
     ``CAN_ERROR_EXT`` with identifier and data, without direction). Times are the log's [s]
     (the file starts with `TIME_ORIGIN_EVENT` at t = 0), to 1 us in ASC and 1 ns in BLF.
+    The header dates t = 0 at the log's `LogFile.opened_unix_ns`, to the ms (ASC: the ``date``
+    and ``Begin Triggerblock`` lines, in local time as python-can writes them; BLF: the start
+    and stop times), so python-can's readers give Unix times for BLF and for ASC read with
+    ``relative_timestamp=False``. A log without that anchor keeps python-can's dates.
     python-can's readers give channel ``N - 1`` for the file's channel ``N``.
 
     Parameters
@@ -329,14 +361,16 @@ def export_vector(
     missing = [b for b in exported if b not in channels]
     if missing:
         raise LogFileError(f"{fmt}: no channel number for bus {', '.join(missing)}")
+    opened_ns = log.opened_unix_ns()
     result = VectorExport(
         str(out),
         fmt,
         channels={b: channels[b] for b in sorted(exported, key=lambda b: channels[b])},
         frames={b: 0 for b in sorted(exported, key=lambda b: channels[b])},
+        start_unix_ms=None if opened_ns is None else opened_ns // 1_000_000,
     )
     writer: can.ASCWriter | can.BLFWriter = (
-        can.ASCWriter(out) if fmt == "asc" else can.BLFWriter(out)
+        _AscWriter(out, result.start_unix_ms) if fmt == "asc" else can.BLFWriter(out)
     )
     try:
         writer.log_event(TIME_ORIGIN_EVENT, 0.0)
@@ -345,5 +379,10 @@ def export_vector(
             writer.on_message_received(msg)
             result.frames[bus] += 1
     finally:
+        if isinstance(writer, can.BLFWriter) and result.start_unix_ms is not None:
+            # The objects count ns from t = 0 (exact); the header (to the ms) dates that 0.
+            start_s = result.start_unix_ms / 1e3
+            writer.stop_timestamp = start_s + (writer.stop_timestamp or 0.0)
+            writer.start_timestamp = start_s
         writer.stop()
     return result

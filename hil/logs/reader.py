@@ -29,6 +29,9 @@ from hil.logs.schemas import MESSAGE_ENCODING, frame_topic_bus
 
 _T = TypeVar("_T")
 
+#: Unix times [ns] taken as a real wall-clock anchor: 1990-01-01 .. 2200-01-01 UTC.
+_PLAUSIBLE_UNIX_NS = (631_152_000 * 10**9, 7_258_118_400 * 10**9)
+
 #: Errors the mcap/zstd/json stack raises on bad bytes.
 _FILE_ERRORS = (
     McapError,
@@ -169,6 +172,19 @@ class LogFile:
         """Metadata records by name (a later record of the same name wins)."""
         with _wrapped(self.path, "metadata"):
             return {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
+
+    def opened_unix_ns(self) -> int | None:
+        """The run's wall-clock anchor: ``opened_unix_ns`` of the ``run`` metadata [ns].
+
+        The Unix time at which the node opened its log, next to the records' ``t_ns`` that
+        start at the loop's 0 (`hil.session.open_recorder`). None for a log without it, or
+        with a value that is not a plausible time (before 1990 or after 2200).
+        """
+        text = self.metadata().get("run", {}).get("opened_unix_ns", "")
+        if not (text.isascii() and text.isdigit() and len(text) <= 20):
+            return None
+        value = int(text)
+        return value if _PLAUSIBLE_UNIX_NS[0] <= value <= _PLAUSIBLE_UNIX_NS[1] else None
 
     def attachments(self) -> list[tuple[str, str, bytes]]:
         """Attachments as ``(name, media_type, data)``."""

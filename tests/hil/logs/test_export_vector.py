@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from datetime import datetime
 from pathlib import Path
 
 import can
@@ -106,6 +107,60 @@ def test_every_kind_of_frame_and_the_bus_table_order(tmp_path: Path, fmt: Vector
         assert got.dlc == rec.dlc
         if not rec.is_remote_frame:
             assert bytes(got.data) == bytes(rec.data)
+
+
+#: A run's wall-clock anchor: 2026-12-15T08:01:33.783456789Z (a sub-ms part the header drops).
+OPENED_UNIX_NS = 1_797_321_693_783_456_789
+
+
+def _anchored_log(path: Path, opened: str) -> Path:
+    with LogWriter(path) as w:
+        w.add_metadata("run", {"node": "controller", "opened_unix_ns": opened})
+        w.log_frame("valves", 2_000_001_000, 0x100, bytes([9]), rx=False)
+        w.log_frame("sensors", 3_500_000_123, 0x200, bytes([1, 2]))
+    return path
+
+
+@pytest.mark.parametrize("fmt", ["asc", "blf"])
+def test_header_dates_t0_at_the_run_start(tmp_path: Path, fmt: VectorFormat) -> None:
+    path = _anchored_log(tmp_path / "run.mcap", str(OPENED_UNIX_NS))
+    out = tmp_path / f"run.{fmt}"
+    with open_log(path) as log:
+        result = export_vector(log, out, fmt, channels=channel_map(bus_order(log)))
+        recorded = [m for _, m in log.frames()]
+    start_s = 1_797_321_693.783  # to the ms
+    assert result.start_unix_ms == 1_797_321_693_783
+    assert result.as_dict()["start_utc"] == "2026-12-15T08:01:33.783Z"
+    if fmt == "asc":
+        head = out.read_text().splitlines()[:4]
+        # python-can writes (and reads) the local time; the text is TZ-free
+        local = datetime.fromtimestamp(start_s).strftime("%a %b %d %H:%M:%S.783 %Y")
+        assert head[0] == f"date {local}", head
+        assert head[3] == f"Begin Triggerblock {local}", head
+        # times in the file stay the log's, to the us
+        assert " 2.000001 2 " in out.read_text() and " 3.500000 1 " in out.read_text()
+        back = list(can.ASCReader(str(out), relative_timestamp=False))
+    else:
+        reader = can.BLFReader(str(out))
+        assert reader.start_timestamp == pytest.approx(start_s, abs=1e-6)
+        assert reader.stop_timestamp == pytest.approx(start_s + 3.500000123, abs=1e-3)
+        back = list(reader)
+    assert len(back) == 2
+    for rec, got in zip(recorded, back, strict=True):
+        assert got.timestamp == pytest.approx(start_s + rec.timestamp, abs=1e-6)
+
+
+@pytest.mark.parametrize("opened", ["", "12", "x1797321693783456789", "9" * 40, "\u0661" * 19])
+def test_no_or_implausible_anchor_keeps_times_from_zero(tmp_path: Path, opened: str) -> None:
+    path = _anchored_log(tmp_path / "run.mcap", opened)
+    with open_log(path) as log:
+        assert log.opened_unix_ns() is None
+        result = export_vector(
+            log, tmp_path / "run.blf", "blf", channels={"valves": 1, "sensors": 2}
+        )
+    assert result.start_unix_ms is None and result.as_dict()["start_utc"] is None
+    back = list(can.BLFReader(str(tmp_path / "run.blf")))
+    assert [m.timestamp for m in back] == pytest.approx([2.000001, 3.500000123], abs=2e-9)
 
 
 def test_channel_numbers_given_bus_filter_and_one_line_errors(tmp_path: Path) -> None:
