@@ -142,9 +142,6 @@ def node_config(args: argparse.Namespace) -> NodeConfig:
 
 def out_dir(cfg: NodeConfig) -> Path:
     """The folder logs and summaries go to (created)."""
-    p = Path(cfg.log.dir)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ConfigError(f"--out {p}: cannot create the folder ({err.strerror})") from err
-    return p
+    from hil.logs.outputs import writable_dir
+
+    return writable_dir(cfg.log.dir, "--out (log.dir)")

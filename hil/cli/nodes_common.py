@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.node import ControllerNode
+from hil.cli.node_args import out_dir
 from hil.config import RigParams
 from hil.nodeconfig import NodeConfig
 from hil.runtime.loop import close_all
@@ -42,7 +43,7 @@ def serve(
     """
     with StopSignals() as signals:
         stop = signals.event
-        out = Path(cfg.log.dir)
+        out = out_dir(cfg) if cfg.log.enabled else Path(cfg.log.dir)
         # in real time the loop itself forwards the log to its writer process, in its slack
         log = open_log(cfg, name, out, cfg.rig or None, meta, pumped=cfg.loop.mode == "realtime")
         pump = getattr(log, "pump", None)

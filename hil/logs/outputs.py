@@ -8,12 +8,17 @@ problem is a one-line `LogFileError` naming the option (``flag``):
 - a FILE output (``export --asc/--blf/--candump``, ``decode --out``, ``recover OUT``) must be
   in an existing folder, and must not be a folder;
 - a DIR output (``export --csv``, ``plot --out``, ``dbc --out``) is created with its parents
-  if missing; it must not be a file, nor be below one.
+  if missing; it must not be a file, nor be below one;
+- either must be writable: the check opens a FILE output for appending (a new one is removed
+  again; a device or FIFO is not opened) and creates and removes a file in a DIR output, so
+  that a read-only or virtual file system fails before any work, naming the option.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
+import tempfile
 from pathlib import Path
 
 from hil.errors import LogFileError
@@ -66,6 +71,26 @@ def check_output_file(path: str | Path, flag: str) -> None:
     if not folder.is_dir():
         raise LogFileError(f"{flag}: {folder} is not a folder")
     _refuse_mcap(p, flag)
+    _probe_file(p, flag)
+
+
+def _cannot_write(flag: str, path: Path, err: OSError) -> LogFileError:
+    return LogFileError(f"{flag}: cannot write {path} ({err.strerror or err})")
+
+
+def _probe_file(p: Path, flag: str) -> None:
+    """Open ``p`` for appending (nothing is written), removing it again if it was new."""
+    existed = p.exists()
+    if existed and not p.is_file():
+        return  # /dev/stdout, a FIFO (opening one would block or end its reader's input)
+    try:
+        with p.open("ab"):
+            pass
+    except OSError as err:
+        raise _cannot_write(flag, p, err) from None
+    if not existed:
+        with contextlib.suppress(OSError):
+            p.unlink()
 
 
 def check_output_dir(path: str | Path, flag: str, pattern: str) -> None:
@@ -97,3 +122,35 @@ def check_output_dir(path: str | Path, flag: str, pattern: str) -> None:
     if p.is_dir():
         for f in sorted(p.glob(pattern)):
             _refuse_mcap(f, flag)
+    writable_dir(p, flag, keep=False)
+
+
+def writable_dir(path: str | Path, flag: str, *, keep: bool = True) -> Path:
+    """Create the folder ``path`` (with its parents) and a file in it, to show it writable.
+
+    The file is removed again; so are the folders it made when ``keep`` is False (the
+    command makes them again when it writes). Returns ``path``.
+
+    Raises
+    ------
+    LogFileError
+        ``path`` or a parent of it is a file, or ``path`` cannot be created or written;
+        naming ``flag`` (the option or key).
+    """
+    p = Path(path)
+    ancestor = next((a for a in (p, *p.parents) if a.exists()), None)
+    if ancestor is not None and not ancestor.is_dir():
+        raise LogFileError(f"{flag}: {ancestor} is a file, not a folder")
+    made = [] if keep else [a for a in (p, *p.parents) if not a.exists()]
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=".hil-write-check-", dir=p)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as err:
+        raise _cannot_write(flag, p, err) from None
+    finally:
+        for a in made:  # deepest first
+            with contextlib.suppress(OSError):
+                a.rmdir()
+    return p

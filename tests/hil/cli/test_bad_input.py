@@ -61,3 +61,18 @@ def test_one_line_error(
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: ") and says in err[-1], err
     assert not any("Traceback" in line for line in err)
+
+
+@pytest.mark.parametrize("cmd", ["run", "controller", "emulator"])
+def test_an_unwritable_log_folder_names_the_option(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], cmd: str
+) -> None:
+    """The nodes' `--out` (log.dir): `controller`/`emulator` said only `[Errno 2] ...`."""
+    bad = "/proc/hil-test-unwritable/logs"  # procfs takes no new entries, root included
+    assert main([cmd, "--bus", "virtual", "--duration", "0.1", "--out", bad]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: --out (log.dir): cannot write {bad} (No such file or directory)"]
+    (tmp_path / "f").write_text("")
+    assert main([cmd, "--bus", "virtual", "--duration", "0.1", "--out", str(tmp_path / "f")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: --out (log.dir): {tmp_path / 'f'} is a file, not a folder"]

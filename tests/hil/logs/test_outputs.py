@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import pytest
 from hil.cli.main import main
 from hil.errors import LogFileError
 from hil.logs.chunks import MAGIC
-from hil.logs.outputs import check_output_dir, check_output_file, is_mcap_log
+from hil.logs.outputs import check_output_dir, check_output_file, is_mcap_log, writable_dir
 
 from .conftest import Sample
 
@@ -143,3 +144,60 @@ def test_a_missing_output_folder_is_created(
     capsys.readouterr()
     assert (out / "csv" / "controller_state.csv").is_file()
     assert (out / "dbc" / "valves.dbc").is_file()
+
+
+#: A place no one can create files in, root included (procfs takes no new entries).
+UNWRITABLE = Path("/proc/hil-test-unwritable")
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag", "target"),
+    [
+        (["export", "{log}", "--asc", "{bad}.asc"], "--asc", "{bad}.asc"),
+        (["export", "{log}", "--candump", "{bad}.log"], "--candump", "{bad}.log"),
+        (["decode", "{log}", "--out", "{bad}.jsonl"], "--out", "{bad}.jsonl"),
+        (["recover", "{log}", "{bad}.mcap"], "OUT", "{bad}.mcap"),
+        (["export", "{log}", "--csv", "{bad}/csv"], "--csv", "{bad}/csv"),
+        (["plot", "{log}", "--out", "{bad}/png"], "--out", "{bad}/png"),
+        (["dbc", "{log}", "--out", "{bad}/dbc"], "--out", "{bad}/dbc"),
+    ],
+)
+def test_an_unwritable_output_names_the_option(
+    sample: Sample, capsys: pytest.CaptureFixture[str], argv: list[str], flag: str, target: str
+) -> None:
+    """It was `error: [Errno 2] No such file or directory: '/proc/...'`, no option named."""
+    args = [a.format(log=sample.path, bad=UNWRITABLE) for a in argv]
+    assert main(["log", *args]) == 1
+    line = _one_error(capsys)
+    assert line.startswith(f"error: {flag}: cannot write {target.format(bad=UNWRITABLE)} ("), line
+
+
+def test_the_write_check_leaves_nothing_behind(tmp_path: Path) -> None:
+    # a new FILE output is opened and removed again; an existing one is not changed
+    check_output_file(tmp_path / "new.asc", "--asc")
+    assert list(tmp_path.iterdir()) == []
+    old = tmp_path / "old.asc"
+    old.write_bytes(b"kept")
+    check_output_file(old, "--asc")
+    assert old.read_bytes() == b"kept"
+    # a DIR output and the parents it made are removed again (the command makes them)
+    check_output_dir(tmp_path / "a" / "b", "--csv", "*.csv")
+    assert list(tmp_path.iterdir()) == [old]
+    # a FIFO is not opened (that would block, or end its reader's input)
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    check_output_file(fifo, "--candump")
+    check_output_file("/dev/null", "--candump")
+
+
+def test_writable_dir_keeps_the_folder_and_names_a_file_in_the_way(tmp_path: Path) -> None:
+    assert writable_dir(tmp_path / "x" / "y", "--out") == tmp_path / "x" / "y"
+    assert (tmp_path / "x" / "y").is_dir() and list((tmp_path / "x" / "y").iterdir()) == []
+    (tmp_path / "f").write_text("")
+    for p in (tmp_path / "f", tmp_path / "f" / "g"):
+        with pytest.raises(
+            LogFileError, match=f"^--out: {tmp_path / 'f'} is a file, not a folder$"
+        ):
+            writable_dir(p, "--out")
+    with pytest.raises(LogFileError, match=r"^--out: cannot write /proc/hil-test-unwritable/z"):
+        writable_dir(UNWRITABLE / "z", "--out")
