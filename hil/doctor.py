@@ -42,6 +42,7 @@ from hil.can.parser import FrameResult, MessageState, Parser
 from hil.config import load_rig
 from hil.errors import HilError
 from hil.nodeconfig import ROLES, NodeConfig, load_node_config
+from hil.runtime.kernel import Preemption, read_preemption
 from hil.runtime.loop import close_all
 
 Status = Literal["pass", "fail", "warn", "skip"]
@@ -459,17 +460,21 @@ def check_realtime(cfg: NodeConfig) -> list[CheckResult]:
     if not out:
         out.append(CheckResult("realtime", "pass", "nothing requested"))
     if r.fifo_priority:
-        rt = Path("/sys/kernel/realtime")
-        is_rt = rt.exists() and rt.read_text().strip() == "1"
-        if not is_rt:
-            out.append(
-                CheckResult(
-                    "realtime: kernel", "warn", f"not a PREEMPT_RT kernel ({os.uname().release})"
-                )
-            )
-        else:
-            out.append(CheckResult("realtime kernel", "pass", f"PREEMPT_RT ({os.uname().release})"))
+        out.append(check_preemption(read_preemption(), os.uname().release))
     return out
+
+
+def check_preemption(p: Preemption, release: str) -> CheckResult:
+    """The kernel's preemption model for a SCHED_FIFO loop (`hil.runtime.kernel`): pass for
+    PREEMPT_RT and full/lazy preemption, warn for voluntary, none or unknown."""
+    if p.prompt:
+        return CheckResult("realtime: kernel", "pass", f"preemption {p.describe()}, {release}")
+    return CheckResult(
+        "realtime: kernel",
+        "warn",
+        f"preemption {p.describe()}, {release}: a woken SCHED_FIFO loop waits while other "
+        "tasks run kernel code (ms stalls); boot with preempt=full or use a PREEMPT_RT kernel",
+    )
 
 
 def check_kernels() -> CheckResult:

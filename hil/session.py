@@ -10,6 +10,7 @@ from __future__ import annotations
 import gc
 import json
 import math
+import os
 import sys
 import threading
 import time
@@ -29,6 +30,7 @@ from hil.can.membus import MemoryNetwork
 from hil.config import DEFAULT_RIG, RigParams, default_rig_bytes, load_rig
 from hil.nodeconfig import ROLES, NodeConfig, with_changes
 from hil.runtime.clock import Clock, MonotonicClock
+from hil.runtime.kernel import read_preemption
 from hil.runtime.loop import LoopStats, close_all, drain, run_lockstep, run_realtime, wait_for
 from hil.runtime.ratekeeper import Ratekeeper
 from hil.runtime.realtime import RealtimeSettings, apply_realtime
@@ -173,6 +175,8 @@ def open_log(
             "command": " ".join(sys.argv),
             "opened_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(opened_ns / 1e9)),
             "opened_unix_ns": str(opened_ns),
+            "kernel": f"{os.uname().release} {os.uname().version}",
+            "kernel_preemption": read_preemption().describe(),
             **meta,
         },
     )
@@ -491,4 +495,8 @@ def apply_and_report(cfg: NodeConfig, rec: Recorder) -> list[dict[str, Any]]:
     for r in reports:
         level = "INFO" if r.applied else "WARNING"
         rec.event(0, level, "realtime", f"{r.setting}: {r.detail}")
+    if cfg.loop.mode == "realtime":
+        p = read_preemption()  # what a SCHED_FIFO loop can expect of this kernel
+        level = "INFO" if p.prompt else "WARNING"
+        rec.event(0, level, "realtime", f"kernel preemption {p.describe()}")
     return [asdict(r) for r in reports]

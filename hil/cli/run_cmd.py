@@ -21,6 +21,7 @@ from typing import Any
 from hil.cli.node_args import add_node_options, host_has_vcan, node_config, out_dir
 from hil.errors import ConfigError, NodeError
 from hil.nodeconfig import NodeConfig
+from hil.runtime.kernel import read_preemption
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.runtime.signals import StopSignals
 from hil.runtime.supervisor import Supervisor
@@ -194,6 +195,8 @@ def _run(args: argparse.Namespace) -> int:
         "duration_s": scenario.duration_s,
         **result,
     }
+    if cfg.loop.mode == "realtime":  # what a SCHED_FIFO loop can expect (hil.runtime.kernel)
+        summary["kernel_preemption"] = read_preemption().describe()
     keep_previous(Path(out) / "summary.json")
     (Path(out) / "summary.json").write_text(json.dumps(summary, indent=2))
     if args.json:
@@ -289,6 +292,8 @@ def render(s: dict[str, Any], out: Path) -> str:
     if s.get("realtime"):
         done = "; ".join(f"{r['setting']}: {r['detail']}" for r in s["realtime"])
         lines.append(f"real-time settings: {done}")
+    if s.get("kernel_preemption"):
+        lines.append(f"kernel preemption: {s['kernel_preemption']}")
     files = [Path(out) / "summary.json"]
     if s.get("logged") is not False:  # the logs that exist (a failed run may have none)
         files += [p for n in ("controller", "emulator") if (p := Path(out) / f"{n}.mcap").exists()]

@@ -21,12 +21,14 @@ from hil.doctor import (
     DoctorReport,
     check_kernels,
     check_log,
+    check_preemption,
     check_socketcan,
     device_name,
     parse_ip_link,
     run_doctor,
 )
 from hil.nodeconfig import NodeConfig, load_node_config
+from hil.runtime.kernel import Preemption
 from hil.runtime.loop import close_all, run_realtime
 from hil.scenario import load_scenario
 from hil.session import open_node_buses
@@ -289,3 +291,23 @@ def test_kernels_check_warns_when_a_cycle_kernel_runs_pure(
     assert row.detail == "; ".join(
         pure or ["controller.law_kernel: why law", "hil.can.codec_kernel: why codec"]
     )
+
+
+@pytest.mark.parametrize(
+    ("model", "status"),
+    [
+        ("rt", "pass"),
+        ("full", "pass"),
+        ("lazy", "pass"),
+        ("voluntary", "warn"),
+        ("none", "warn"),
+        ("unknown", "warn"),
+    ],
+)
+def test_check_preemption_warns_unless_a_fifo_loop_gets_its_cpu_promptly(
+    model: str, status: str
+) -> None:
+    row = check_preemption(Preemption(model, "test"), "6.1.0")
+    assert row.status == status and row.name == "realtime: kernel"
+    assert row.detail.startswith(f"preemption {model} (test), 6.1.0")
+    assert ("boot with preempt=full or use a PREEMPT_RT kernel" in row.detail) == (status == "warn")

@@ -472,3 +472,22 @@ def test_a_shared_loop_slower_than_its_period_faults_cycle_overrun() -> None:
     assert ctl.fault is Fault.CYCLE_OVERRUN, ctl.fault_detail
     t_fault = next(t for t, m, _ in ctl.transitions if m == "FAULT")
     assert 0.2 < t_fault < 0.2 + 60 * period / 1e9, t_fault
+
+
+@pytest.mark.parametrize(
+    ("model", "level"), [("none", "WARNING"), ("full", "INFO"), ("rt", "INFO")]
+)
+def test_a_real_time_node_logs_the_kernel_preemption(
+    monkeypatch: pytest.MonkeyPatch, model: str, level: str
+) -> None:
+    """What a SCHED_FIFO loop can expect of the kernel is in the log: none/voluntary warn."""
+    from hil.runtime.kernel import Preemption
+    from hil.session import apply_and_report
+
+    monkeypatch.setattr("hil.session.read_preemption", lambda: Preemption(model, "test"))
+    rec = MemoryRecorder()
+    apply_and_report(with_changes(NodeConfig(), loop={"mode": "realtime"}), rec)
+    assert (0, level, "realtime", f"kernel preemption {model} (test)") in rec.events
+    rec = MemoryRecorder()
+    apply_and_report(with_changes(NodeConfig(), loop={"mode": "lockstep"}), rec)  # no matter
+    assert not any("preemption" in e[3] for e in rec.events)

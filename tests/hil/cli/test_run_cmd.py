@@ -82,6 +82,10 @@ def test_run_in_real_time_applies_the_realtime_section(
         return [RealtimeReport(f"SCHED_FIFO priority {settings.fifo_priority}", False, "EPERM")]
 
     monkeypatch.setattr("hil.session.apply_realtime", fake_apply)
+    from hil.runtime.kernel import Preemption
+
+    kernel = Preemption("voluntary", "test kernel")
+    monkeypatch.setattr("hil.cli.run_cmd.read_preemption", lambda: kernel)
     cfg = tmp_path / "rt.toml"
     cfg.write_text("[realtime]\nfifo_priority = 42\nfreeze_gc = false\n")
     argv = ["run", "--mode", "realtime", "--bus", "virtual", "--config", str(cfg)]
@@ -92,6 +96,9 @@ def test_run_in_real_time_applies_the_realtime_section(
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["realtime"][0]["applied"] is False
     assert summary["controller"]["loop"]["mode"] == "realtime"
+    # and what the kernel lets a SCHED_FIFO loop expect (hil.runtime.kernel)
+    assert "kernel preemption: voluntary (test kernel)" in out.splitlines()
+    assert summary["kernel_preemption"] == "voluntary (test kernel)"
 
 
 def test_real_time_summary_says_how_close_the_overruns_came_to_the_budget(
