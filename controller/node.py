@@ -54,6 +54,9 @@ VALVE_SAFE_STATE = 4  # the driver's own stop (E-stop, heartbeat lost): left on 
 _VALVE_STOPPED = (VALVE_FAULT_STATE, VALVE_SAFE_STATE)
 #: The faults a lost ESTOP frame replaces as the cause (the valve side's: a consequence).
 _ESTOP_OVERRIDES = frozenset((Fault.NONE, Fault.VALVE_FAULT, Fault.VALVE_TIMEOUT))
+#: Where a lost ESTOP frame is a cause: READY and RUNNING (it latches FAULT ESTOP) and FAULT
+#: (it refuses a reset, naming the bus); before that it only holds the start-up.
+_ESTOP_LOST_COUNTS = frozenset((Mode.READY, Mode.RUNNING, Mode.FAULT))
 _OK = FrameResult.OK  # an enum member's attribute lookup costs more than a global's
 #: What a python-can bus raises when it cannot send or receive.
 BUS_ERRORS = (can.CanError, OSError)
@@ -191,10 +194,12 @@ class ControllerNode:
             bus: frozenset(m.frame_id for m in db.messages if m.name == "CTRL_RESET")
             for bus, db in self.db.items()
         }
-        #: A reset is a new press: ResetRequest 0 -> 1 (or 1 as the first valid frame after
-        #: the message timed out), never a held 1 - a stuck button or a panel repeating its
-        #: last value must not clear the fault latched after it, an E-stop's release included.
-        self._reset_held = dict.fromkeys(self.db, False)
+        #: A reset is a new press: a valid ResetRequest 0, then a valid 1 (the DBC: "the
+        #: rising edge 0 -> 1"), never a held 1 - a stuck button or a panel repeating its last
+        #: value must not clear the fault latched after it, an E-stop's release included. Only
+        #: valid values move it: a frame that fails its checks, the debounce after it or a
+        #: silence (a panel's reboot) leave it as it was, and it starts held (no 0 seen yet).
+        self._reset_held = dict.fromkeys(self.db, True)
         sp = self.parser["sensors"]
         # the parser's receive state of each sensor message (the same objects all run long)
         self._sensor_states = [(n, sp.state(n)) for n in (*self.pos, *self.pres)]
@@ -357,10 +362,11 @@ class ControllerNode:
         if result is _OK:
             if msg.arbitration_id in self._reset_ids[bus]:
                 values = parser.values("CTRL_RESET")
-                held = values is not None and bool(values.get("ResetRequest"))
-                if held and not self._reset_held[bus]:  # pressed now: a request
-                    self.reset_requested = True
-                self._reset_held[bus] = held
+                if values is not None:  # valid (debounced): the button as it is now
+                    held = bool(values.get("ResetRequest"))
+                    if held and not self._reset_held[bus]:  # 0 -> 1: pressed now, a request
+                        self.reset_requested = True
+                    self._reset_held[bus] = held
         else:
             name = self.names_by_id[bus].get(msg.arbitration_id, "?")
             key = result.name
@@ -451,6 +457,9 @@ class ControllerNode:
             )
         inputs = self._inputs(t_ns, t_s)
         mode, fault = transition(self.mode, self.fault, inputs)
+        if inputs.reset and self.mode is Mode.FAULT and mode is Mode.FAULT:
+            why = self._detail_now or "a sensor not valid"
+            self.rec.event(t_ns, "WARNING", "reset", f"reset refused: {why}")
         mode_changed = mode is not self.mode
         if mode_changed:
             self._on_transition(t_ns, mode, fault)
@@ -485,8 +494,6 @@ class ControllerNode:
         sp, vp = self.parser["sensors"], self.parser["valves"]
         sp.check(t_ns)
         vp.check(t_ns)
-        if self._reset_held["valves"] or self._reset_held["sensors"]:
-            self._release_reset()
         fault, detail = Fault.NONE, ""
         bad = None
         for name, st in self._sensor_states:
@@ -571,6 +578,14 @@ class ControllerNode:
                 within = f"within {window:g} s" if window else "since the start (restart)"
                 fault = Fault.CYCLE_OVERRUN
                 detail = f"{self.overruns_counted} missed deadlines {within}, budget {budget}"
+            if fault is Fault.NONE and self.reset_requested and sensors_valid:
+                # the measurement limits as READY's first cycle checks them: a leg outside
+                # its soft stroke limits or a pressure above its limit refuses the reset
+                zeros = [0.0] * self.n
+                meas = (self._y, self._ydot, self._p1, self._p2)
+                verdict = safety.check(self.cfg.limits, meas, zeros, zeros, 0, t_ns)
+                if verdict.fault is not Fault.NONE:
+                    fault, detail = verdict.fault, verdict.detail
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
         # (the DBC: a lost ESTOP frame counts as STOP); before that it only blocks start-up
         stop_s, stop_v = _signal(sp, "ESTOP", "StopRequest"), _signal(vp, "ESTOP", "StopRequest")
@@ -580,7 +595,7 @@ class ControllerNode:
             sensors_valid = False
             # a valve's fault is no cause of its own here: the drivers go SAFE on the same
             # lost frame, and in one process their status says so in this very cycle
-            if fault in _ESTOP_OVERRIDES and self.mode in (Mode.READY, Mode.RUNNING):
+            if fault in _ESTOP_OVERRIDES and self.mode in _ESTOP_LOST_COUNTS:
                 bus = "sensors" if stop_s is None else "valves"
                 parser = sp if stop_s is None else vp
                 fault = Fault.ESTOP
@@ -626,15 +641,6 @@ class ControllerNode:
                 text = self._status_names[name].get(code, str(code))
                 return f"{name}: Status {text}"
         return "sensor status"
-
-    def _release_reset(self) -> None:
-        """A held reset request counts as released once CTRL_RESET has timed out (no frame
-        for its timeout); a frame that fails its checks does not release it."""
-        for bus, held in self._reset_held.items():
-            if held:
-                st = self.parser[bus].state("CTRL_RESET")
-                if not st.valid and st.last_failure is FrameResult.TIMEOUT:
-                    self._reset_held[bus] = False
 
     def _supervise(self, t_ns: int) -> None:
         """The safety supervisor (`controller.safety`) on the measurements and the command."""

@@ -8,8 +8,9 @@ the law, right before ``VALVE_CMD_i`` is packed, on the bus unit of ``SpoolSetpo
 
 Every fault has the same reaction: spool setpoint 0 and valves disabled (``Enable = 0``,
 ``Mode = DISABLED``) from the cycle it is detected, latched in `Mode.FAULT` until a
-``CTRL_RESET`` frame with ``ResetRequest = 1`` arrives with the cause gone
-(`controller.states.transition`; ``hil reset`` sends it). Faults only latch in READY and
+``CTRL_RESET`` press (a valid ``ResetRequest = 0``, then a valid 1) arrives with the cause
+gone (`controller.states.transition`; ``hil reset`` presses it; the measurement limits here
+are checked on the press too). Faults only latch in READY and
 RUNNING (the E-stop in any state); in the other states the valves are disabled anyway.
 
 ======================  ====  ====================================================  =========

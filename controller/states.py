@@ -15,7 +15,8 @@
 - RUNNING: the control law drives the spools.
 - SAFE: the run is over (scenario finished or stop requested): spool 0, valves disabled.
 - FAULT: an input failed its checks (or E-stop); spool 0, valves disabled, latched until an
-  explicit reset with the cause gone, then back to WAIT_SENSORS.
+  explicit reset with the cause gone (no fault found in that cycle, every sensor valid),
+  then back to WAIT_SENSORS.
 
 The valves are driven to the safe state (setpoint 0, disabled) in every state but READY and
 RUNNING; see `outputs_enabled`.
@@ -80,7 +81,9 @@ class Inputs:
 def transition(mode: Mode, latched: Fault, inputs: Inputs) -> tuple[Mode, Fault]:
     """Next ``(mode, latched fault)`` from the current ones and this cycle's inputs."""
     if mode is Mode.FAULT:
-        if inputs.reset and inputs.fault is Fault.NONE:
+        # a reset with the cause gone: no fault found now and every sensor (the E-stop panel's
+        # frames included) valid; refused otherwise, not kept for later
+        if inputs.reset and inputs.fault is Fault.NONE and inputs.sensors_valid:
             return Mode.WAIT_SENSORS, Fault.NONE
         return Mode.FAULT, latched
     if inputs.fault is not Fault.NONE and mode in (Mode.READY, Mode.RUNNING):

@@ -1,8 +1,11 @@
-"""``hil reset``: send the fault-reset request (``CTRL_RESET``, ``ResetRequest = 1``).
+"""``hil reset``: send the fault-reset request (``CTRL_RESET``, a press of the reset button).
 
-The controller leaves a latched FAULT on a valid reset request once the fault's cause is gone
-(`controller.states.transition`). Its parser hands a message's values over only after
-``debounce`` (3) consecutive OK frames, so the request is sent as that many frames with
+The controller leaves a latched FAULT on a reset request once the fault's cause is gone
+(`controller.states.transition`). A request is a press: a valid ``ResetRequest = 0`` and then
+a valid 1 (the DBC: "the rising edge 0 -> 1"), so a stuck button or a panel that repeats its
+last value never resets anything. Its parser hands a message's values over only after
+``debounce`` (3) consecutive OK frames, so the press goes out as that many frames with 0 (the
+button released), ``count`` with 1 (pressed) and one with 0 (released again), with
 consecutive alive counters, one ``CTRL_RESET`` cycle time (DBC ``GenMsgCycleTime``) apart.
 """
 
@@ -20,8 +23,8 @@ from hil.runtime.loop import close_all
 
 #: Consecutive OK frames the controller's parser needs (`hil.can.parser.Parser` debounce).
 DEBOUNCE = 3
-#: At most this many frames: a reset is one press, and CTRL_RESET (ID 0x011) outranks every
-#: valve command on the bus, so a long burst would be a flood.
+#: At most this many pressed frames: a reset is one press, and CTRL_RESET (ID 0x011) outranks
+#: every valve command on the bus, so a long burst would be a flood.
 MAX_COUNT = 10
 
 
@@ -30,16 +33,16 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     p = sub.add_parser(
         "reset",
         help="ask the controller to leave a latched FAULT (CTRL_RESET frame)",
-        description="Send CTRL_RESET with ResetRequest=1 on the valves bus of the "
-        "configuration, as the operator panel does, then exit.",
+        description="Press the reset button as the operator panel does: send CTRL_RESET on the "
+        "valves bus of the configuration with ResetRequest 0 (3 frames, so the controller has "
+        "the released button), then 1 (the press), then 0 again, and exit.",
     )
     p.add_argument("--config", metavar="TOML", required=True, help="node configuration file")
     p.add_argument(
         "--count",
         type=int,
-        default=DEBOUNCE,
-        help=f"frames to send, {DEBOUNCE}..{MAX_COUNT} (default %(default)s: the controller's "
-        "debounce; fewer would never reach it)",
+        default=1,
+        help=f"frames of the press (ResetRequest=1), 1..{MAX_COUNT} (default %(default)s)",
     )
     p.add_argument(
         "--interval",
@@ -50,13 +53,15 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     p.set_defaults(func=_run)
 
 
-def send_reset(config: str, count: int = DEBOUNCE, interval_s: float | None = None) -> str:
-    """Send ``count`` CTRL_RESET frames with ResetRequest=1; returns what was done (one line)."""
-    if not DEBOUNCE <= count <= MAX_COUNT:
-        raise ConfigError(
-            f"--count: must be {DEBOUNCE}..{MAX_COUNT} (the controller needs {DEBOUNCE} "
-            f"consecutive frames), got {count}"
-        )
+def press_sequence(count: int = 1) -> list[int]:
+    """The ``ResetRequest`` values of one press: released (the debounce), pressed, released."""
+    return [0] * DEBOUNCE + [1] * count + [0]
+
+
+def send_reset(config: str, count: int = 1, interval_s: float | None = None) -> str:
+    """Press the reset button once (`press_sequence`); returns what was done (one line)."""
+    if not 1 <= count <= MAX_COUNT:
+        raise ConfigError(f"--count: must be 1..{MAX_COUNT} (frames of the press), got {count}")
     cfg = load_node_config(config)
     db = load_bus("valves")
     spec = frame_spec(db, db.get_message_by_name("CTRL_RESET"))
@@ -68,18 +73,23 @@ def send_reset(config: str, count: int = DEBOUNCE, interval_s: float | None = No
         )
     packer = Packer(db, fd=cfg.buses.valves.fd)
     bus = open_bus(cfg.buses.valves, ())
+    sequence = press_sequence(count)
     try:
-        for k in range(count):
+        for k, value in enumerate(sequence):
             if k:
                 time.sleep(gap)
-            msg = packer.pack("CTRL_RESET", {"ResetRequest": 1}, time.monotonic_ns())
+            msg = packer.pack("CTRL_RESET", {"ResetRequest": value}, time.monotonic_ns())
             try:
                 bus.send(msg, timeout=0.1)
             except Exception as err:  # drivers raise CanError, OSError, ...
                 raise BusError(f"cannot send CTRL_RESET on {cfg.buses.valves.name}: {err}") from err
     finally:
         close_all([bus])
-    return f"sent {count} CTRL_RESET frame(s) with ResetRequest=1 on {cfg.buses.valves.name}"
+    values = " ".join(map(str, sequence))
+    return (
+        f"pressed reset: sent {len(sequence)} CTRL_RESET frames (ResetRequest {values}) "
+        f"on {cfg.buses.valves.name}"
+    )
 
 
 def _run(args: argparse.Namespace) -> int:

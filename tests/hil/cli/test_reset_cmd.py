@@ -42,19 +42,39 @@ def test_reset_request_reaches_the_controller_parser(
     p, channel = config(tmp_path)
     code, parser, results = received(channel, ["reset", "--config", str(p), "--interval", "0.01"])
     assert code == 0
-    assert results == [FrameResult.OK] * 3
+    assert results == [FrameResult.OK] * 5
     values = parser.values("CTRL_RESET")
-    assert values is not None and values["ResetRequest"] == 1
+    assert values is not None and values["ResetRequest"] == 0  # released again
     out = capsys.readouterr().out
-    assert out.strip() == f"sent 3 CTRL_RESET frame(s) with ResetRequest=1 on virtual:{channel}"
+    assert out.strip() == (
+        f"pressed reset: sent 5 CTRL_RESET frames (ResetRequest 0 0 0 1 0) on virtual:{channel}"
+    )
+
+
+def test_the_press_resets_a_controller_that_never_heard_the_panel() -> None:
+    """No panel on the bus before: the press alone is a 0 -> 1 edge for the controller
+    (three 1s, as `hil reset` sent before, are not: they could be a stuck button)."""
+    from controller.states import Fault, Mode
+    from hil.cli.reset_cmd import press_sequence
+    from tests.controller.test_node import _pair_with_panel
+
+    for sequence, resets in ((press_sequence(), True), ([1, 1, 1], False)):
+        # E-stop 0.3-0.4 s; the press starts at 0.6 s, one frame per 100 ms (k: 2 ms cycles)
+        def panel(k: int, seq: list[int] = sequence) -> int | None:
+            i, r = divmod(k - 300, 50)
+            return seq[i] if k >= 300 and r == 0 and i < len(seq) else None
+
+        ctl, tr = _pair_with_panel("estop@0.3-0.4", 700, panel)
+        want = (Mode.RUNNING, Fault.NONE) if resets else (Mode.FAULT, Fault.ESTOP)
+        assert (ctl.mode, ctl.fault) == want, (sequence, tr)
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--count", "0"], "--count: must be 3..10"),
-        (["--count", "2"], "--count: must be 3..10"),
-        (["--count", "1000000000"], "--count: must be 3..10"),
+        (["--count", "0"], "--count: must be 1..10"),
+        (["--count", "11"], "--count: must be 1..10"),
+        (["--count", "1000000000"], "--count: must be 1..10"),
         (["--interval", "1"], "--interval: must be in"),
     ],
 )

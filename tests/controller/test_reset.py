@@ -1,0 +1,140 @@
+"""Resetting a latched fault: a press is a valid 0 then a valid 1, and only with the cause gone.
+
+Review findings of session 10, each a way the rig restarted with no real press or with its
+cause still there: a held 1 after one bad CTRL_RESET frame or after a silence of the panel,
+a reset accepted while the ESTOP frame was lost on one bus (the rig started when the frame
+came back), a reset accepted while a measurement was over its limit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import can
+
+from controller.node import ControllerNode
+from controller.states import Fault, Mode
+from hil.can.membus import MemoryNetwork
+from hil.can.packer import Packer
+from hil.runtime.loop import close_all
+from hil.runtime.recorder import MemoryRecorder
+from hil.scenario import load_scenario
+from hil.session import design, memory_buses
+from plant_emulator.faults import FaultPlan
+from plant_emulator.node import EmulatorNode
+from tests.controller.test_node import CFG, PERIOD, RIG, _step
+
+#: The panel: the ResetRequest to send before step k, or None for no frame.
+Panel = Callable[[int], int | None]
+
+
+class _DropOnSensors(can.BusABC):
+    """The emulator's sensors bus with its ESTOP frames dropped while ``dropping`` is set."""
+
+    def __init__(self, inner: can.BusABC) -> None:
+        self.inner, self.dropping = inner, False
+        self.channel_info = "drop-estop"
+        super().__init__(channel="drop-estop")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if not (self.dropping and msg.arbitration_id == 0x010):
+            self.inner.send(msg, timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return self.inner.recv(timeout), False
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self.inner.shutdown()
+
+
+def _run(
+    panel: Panel,
+    steps: int,
+    faults: list[str] | None = None,
+    *,
+    corrupt_at: frozenset[int] = frozenset(),
+    estop_lost: range = range(0),
+    rec: MemoryRecorder | None = None,
+) -> tuple[Mode, Fault, list[str], int]:
+    """The paper pair with a panel on the valves bus; returns the final mode and fault, the
+    modes entered and how many runs began."""
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 30.0)
+    emu = EmulatorNode(
+        RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse(faults or [])
+    )
+    drop = _DropOnSensors(emu.buses["sensors"])
+    emu.buses = {"valves": emu.buses["valves"], "sensors": drop}
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG), rec)
+    tx = net.bus("valves")
+    packer = Packer(ctl.db["valves"])
+    try:
+        for k in range(steps):
+            value = panel(k)
+            if value is not None:
+                msg = packer.pack("CTRL_RESET", {"ResetRequest": value}, k * PERIOD)
+                if k in corrupt_at:
+                    msg.data[0] ^= 0x01  # one bit flipped on the wire: the CRC fails
+                tx.send(msg)
+            drop.dropping = k in estop_lost
+            _step(k, emu, ctl)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values(), tx])
+    return ctl.mode, ctl.fault, [m for _, m, _ in ctl.transitions], ctl.runs
+
+
+def _every_100ms(values: Callable[[int], int]) -> Panel:
+    return lambda k: values(k) if k % 50 == 0 else None
+
+
+def test_a_held_press_stays_held_through_a_bad_frame() -> None:
+    """A stuck button (1 every 100 ms from the start), the E-stop at 0.5-0.7 s, one frame with
+    a bad CRC at 1.0 s: the debounce after it made the held 1 a new press (RUNNING again)."""
+    mode, fault, _, runs = _run(
+        _every_100ms(lambda k: 1), 900, ["estop@0.5-0.7"], corrupt_at=frozenset({500})
+    )
+    assert (mode, fault, runs) == (Mode.FAULT, Fault.ESTOP, 1)
+
+
+def test_a_held_press_stays_held_through_a_silence_of_the_panel() -> None:
+    """The stuck panel silent for 300 ms (a reboot) and back with 1: no press, no restart."""
+    panel = _every_100ms(lambda k: 1)
+    mode, fault, _, runs = _run(
+        lambda k: None if 500 <= k < 650 else panel(k), 900, ["estop@0.5-0.7"]
+    )
+    assert (mode, fault, runs) == (Mode.FAULT, Fault.ESTOP, 1)
+
+
+def test_a_press_needs_a_valid_zero_first_then_resets() -> None:
+    """The same panel, released (0) at 1.2 s and pressed at 1.4 s: that one resets."""
+    mode, fault, modes, runs = _run(
+        _every_100ms(lambda k: 0 if 600 <= k < 700 else 1), 900, ["estop@0.5-0.7"]
+    )
+    assert (mode, fault, runs) == (Mode.RUNNING, Fault.NONE, 2), modes
+
+
+def test_a_reset_is_refused_while_the_estop_frame_is_lost_on_one_bus() -> None:
+    """ESTOP lost on the sensors bus only, 0.5-2.0 s (the drivers, on the valves bus, see
+    nothing wrong); one press at 1.0 s. The reset was accepted and the rig started by itself
+    when the frame came back at 2.0 s. Now refused, naming the bus, and FAULT stays."""
+    rec = MemoryRecorder()
+    mode, fault, modes, runs = _run(
+        _every_100ms(lambda k: int(500 <= k < 600)), 1500, estop_lost=range(250, 1000), rec=rec
+    )
+    assert (mode, fault, runs) == (Mode.FAULT, Fault.ESTOP, 1), modes
+    refused = [e[3] for e in rec.events if e[2] == "reset"]
+    assert refused == ["reset refused: ESTOP frame lost on the sensors bus (TIMEOUT)"], refused
+
+
+def test_a_reset_is_refused_while_a_measurement_is_over_its_limit() -> None:
+    """A pressure reading drifting up for good: PRESSURE_LIMIT, and a press later is refused
+    (it went READY and faulted again in the same cycle), naming the reading."""
+    rec = MemoryRecorder()
+    mode, fault, modes, runs = _run(
+        _every_100ms(lambda k: int(600 <= k < 700)), 900, ["drift:PRES_2.P1=1e9@0.5"], rec=rec
+    )
+    assert (mode, fault, runs) == (Mode.FAULT, Fault.PRESSURE_LIMIT, 1), modes
+    assert modes.count("READY") == 1  # never READY again
+    refused = [e[3] for e in rec.events if e[2] == "reset"]
+    assert len(refused) == 1 and refused[0].startswith("reset refused: leg 2: p1 "), refused
