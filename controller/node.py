@@ -57,6 +57,7 @@ _ESTOP_OVERRIDES = frozenset((Fault.NONE, Fault.VALVE_FAULT, Fault.VALVE_TIMEOUT
 #: Where a lost ESTOP frame is a cause: READY and RUNNING (it latches FAULT ESTOP) and FAULT
 #: (it refuses a reset, naming the bus); before that it only holds the start-up.
 _ESTOP_LOST_COUNTS = frozenset((Mode.READY, Mode.RUNNING, Mode.FAULT))
+_OUTPUTS_ON = frozenset((Mode.READY, Mode.RUNNING))  # `outputs_enabled`
 _OK = FrameResult.OK  # an enum member's attribute lookup costs more than a global's
 #: What a python-can bus raises when it cannot send or receive.
 BUS_ERRORS = (can.CanError, OSError)
@@ -258,11 +259,13 @@ class ControllerNode:
         self._load_at = tuple(leg.load_model.value_at for leg in self._legs)
         self._load_rate_at = tuple(leg.load_model.rate_at for leg in self._legs)
         # the Inputs of a cycle (immutable), one per combination seen: built once each
-        self._inputs_seen: dict[tuple[bool, bool, Fault, bool, bool, bool], Inputs] = {}
+        self._inputs_seen: dict[tuple[bool, bool, Fault, bool, bool, bool, bool], Inputs] = {}
         self._duration_ns = round(scenario.duration_s * 1e9)
         self._allowance_ns = round(STARTUP_ALLOWANCE_S * 1e9)
         self._enable_timeout_ns = round(cfg.timeouts.enable_timeout * 1e9)
         self._t_ready_ns = 0  # when READY began (the valves were asked to enable)
+        self._t_disabled_ns = 0  # when the outputs were last disabled (from the start: 0)
+        self._runaway_noted = False  # a driver ENABLED against the disable commands, logged
         self._startup_deadline_ns = self._duration_ns + self._allowance_ns
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
         self.reset_requested = False
@@ -457,9 +460,13 @@ class ControllerNode:
             )
         inputs = self._inputs(t_ns, t_s)
         mode, fault = transition(self.mode, self.fault, inputs)
-        if inputs.reset and self.mode is Mode.FAULT and mode is Mode.FAULT:
-            why = self._detail_now or "a sensor not valid"
-            self.rec.event(t_ns, "WARNING", "reset", f"reset refused: {why}")
+        if self.mode is Mode.FAULT and mode is Mode.FAULT:
+            if inputs.reset:
+                why = self._detail_now or "a sensor not valid"
+                self.rec.event(t_ns, "WARNING", "reset", f"reset refused: {why}")
+            if inputs.runaway and not self._runaway_noted:  # (elsewhere: FAULT names it)
+                self.rec.event(t_ns, "ERROR", "valve", self._detail_now)
+        self._runaway_noted = inputs.runaway
         mode_changed = mode is not self.mode
         if mode_changed:
             self._on_transition(t_ns, mode, fault)
@@ -600,6 +607,18 @@ class ControllerNode:
                 parser = sp if stop_s is None else vp
                 fault = Fault.ESTOP
                 detail = f"ESTOP frame lost on the {bus} bus ({_reason(parser, 'ESTOP')})"
+        runaway = False
+        if self.mode not in _OUTPUTS_ON and ENABLED in states and not self.listen_only:
+            # the disable commands go out every cycle here: a driver that still says ENABLED
+            # after the time it has to follow Enable ignores them, in any state a fault
+            since_ns = t_ns - self._t_disabled_ns
+            if since_ns > self._enable_timeout_ns:
+                i = states.index(ENABLED)
+                runaway, fault = True, Fault.VALVE_FAULT
+                detail = (
+                    f"{self._valve_detail(i)}: still ENABLED {since_ns / 1e6:.0f} ms after "
+                    "the disable commands"
+                )
         self._detail_now = detail
         ready = True  # the valve side, for WAIT_SENSORS -> READY only
         if self.mode is Mode.WAIT_SENSORS:
@@ -614,6 +633,7 @@ class ControllerNode:
             self._finished(t_ns),
             self.reset_requested,
             ready,
+            runaway,
         )
         inputs = self._inputs_seen.get(key)
         if inputs is None:
@@ -694,6 +714,8 @@ class ControllerNode:
     def _on_transition(self, t_ns: int, mode: Mode, fault: Fault) -> None:
         if mode is Mode.READY:
             self._t_ready_ns = t_ns
+        if outputs_enabled(self.mode) and not outputs_enabled(mode):
+            self._t_disabled_ns = t_ns  # the disable commands start now
         if mode is Mode.RUNNING:  # the scenario (and its time tau) starts here, after a reset too
             self._rows = law.initial_rows(self.n, self.params)
             self._law_k = 0

@@ -67,7 +67,10 @@ class Inputs:
     ``fault`` is the first fault detected this cycle (`Fault.NONE` if none); ``sensors_valid``
     and ``valves_enabled`` are the parsers' debounced validity and the valves' reported state;
     ``valves_ready``: every valve driver heard and DISABLED with no fault code (what READY's
-    enable commands need: a driver in SAFE or FAULT leaves it only on a disable command).
+    enable commands need: a driver in SAFE or FAULT leaves it only on a disable command);
+    ``runaway``: a driver still reports ENABLED `timeouts.enable_timeout` after the disable
+    commands began (``fault`` is then VALVE_FAULT): it latches from any state, like the
+    E-stop.
     """
 
     sensors_valid: bool
@@ -76,6 +79,7 @@ class Inputs:
     finished: bool = False
     reset: bool = False
     valves_ready: bool = True
+    runaway: bool = False
 
 
 def transition(mode: Mode, latched: Fault, inputs: Inputs) -> tuple[Mode, Fault]:
@@ -90,6 +94,8 @@ def transition(mode: Mode, latched: Fault, inputs: Inputs) -> tuple[Mode, Fault]
         return Mode.FAULT, inputs.fault
     if inputs.fault is Fault.ESTOP:
         return Mode.FAULT, Fault.ESTOP
+    if inputs.runaway and mode is not Mode.INIT:  # a driver ignoring the disable commands
+        return Mode.FAULT, Fault.VALVE_FAULT
     if mode is Mode.INIT:
         return Mode.WAIT_SENSORS, Fault.NONE
     if mode is Mode.WAIT_SENSORS:

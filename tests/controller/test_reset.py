@@ -9,8 +9,10 @@ came back), a reset accepted while a measurement was over its limit.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import can
+import pytest
 
 from controller.node import ControllerNode
 from controller.states import Fault, Mode
@@ -138,3 +140,69 @@ def test_a_reset_is_refused_while_a_measurement_is_over_its_limit() -> None:
     assert modes.count("READY") == 1  # never READY again
     refused = [e[3] for e in rec.events if e[2] == "reset"]
     assert len(refused) == 1 and refused[0].startswith("reset refused: leg 2: p1 "), refused
+
+
+def _deaf_driver(monkeypatch: pytest.MonkeyPatch, leg: int = 0) -> None:
+    """Driver ``leg`` ignores Enable = 0 once enabled: it stays ENABLED, holding its spool."""
+    import plant_emulator.node as emulator_node
+    from plant_emulator.valve_driver import DriverState, ValveState, driver_step
+
+    calls = [0]
+
+    def step(state: DriverState, *args: Any) -> tuple[DriverState, float]:
+        new, target = driver_step(state, *args)
+        this, calls[0] = calls[0] % RIG.n_legs, calls[0] + 1
+        if (
+            this == leg
+            and state.state is ValveState.ENABLED
+            and new.state is not ValveState.ENABLED
+        ):
+            return DriverState(
+                state.state, state.fault, new.last_cmd_ns, state.setpoint
+            ), state.setpoint
+        return new, target
+
+    monkeypatch.setattr(emulator_node, "driver_step", step)
+
+
+def test_a_driver_that_ignores_the_disable_commands_refuses_the_reset(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A CRC fault at 0.5 s: FAULT sends disable commands, driver 1 stays ENABLED. It was
+    not named, a reset was accepted and WAIT_SENSORS waited silently; now it is an ERROR
+    event once `enable_timeout` (200 ms) has passed, and a press is refused naming it."""
+    _deaf_driver(monkeypatch)
+    rec = MemoryRecorder()
+    mode, fault, modes, _ = _run(
+        _every_100ms(lambda k: int(500 <= k < 550)), 700, ["crc:POS_2@0.5-0.51"], rec=rec
+    )
+    assert (mode, fault) == (Mode.FAULT, Fault.SENSOR_INVALID), modes
+    said = [(e[0], e[1], e[3]) for e in rec.events if e[2] in ("valve", "reset")]
+    assert len(said) == 2, said
+    (t_valve, level, text), (t_reset, _, refused) = said
+    assert level == "ERROR" and 0.7 < t_valve / 1e9 < 0.71, said
+    assert text.startswith("VALVE_STATUS_1: ENABLED (NONE): still ENABLED 2")
+    assert text.endswith(" ms after the disable commands")
+    assert refused.startswith("reset refused: VALVE_STATUS_1: ENABLED (NONE): still ENABLED ")
+    assert 1.0 <= t_reset / 1e9 < 1.01, said  # the press, refused
+
+
+def test_a_driver_still_enabled_after_the_run_latches_valve_fault(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The run ends (SAFE) and driver 1 stays ENABLED: FAULT VALVE_FAULT from SAFE."""
+    _deaf_driver(monkeypatch)
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 0.3)
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse([]))
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
+    try:
+        for k in range(400):
+            _step(k, emu, ctl)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    modes = [(round(t, 3), m, f) for t, m, f in ctl.transitions]
+    assert [m for _, m, _ in modes] == ["WAIT_SENSORS", "READY", "RUNNING", "SAFE", "FAULT"], modes
+    t_safe, t_fault = modes[3][0], modes[4][0]
+    assert modes[4][2] == "VALVE_FAULT" and 0.2 < t_fault - t_safe < 0.21, modes
+    assert ctl.fault_detail.startswith("VALVE_STATUS_1: ENABLED (NONE): still ENABLED")
