@@ -622,7 +622,8 @@ class ControllerNode:
         self._detail_now = detail
         ready = True  # the valve side, for WAIT_SENSORS -> READY only
         if self.mode is Mode.WAIT_SENSORS:
-            ready = valves_valid and all(
+            # listen-only: never READY (it sends no enable command: it would time out there)
+            ready = not self.listen_only and valves_valid and all(
                 v is not None and v["State"] == DISABLED and not v["FaultCode"]
                 for v in map(values, self.status)
             )

@@ -812,3 +812,26 @@ def test_a_reset_waits_until_the_missed_deadlines_have_left_the_window() -> None
     modes = [m for _, m, _ in ctl.transitions]
     assert modes.count("FAULT") == 1 and modes.count("RUNNING") == 2, ctl.transitions
     assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
+
+
+def test_a_listen_only_controller_stays_in_wait_sensors(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Against drivers without the heartbeat rule (DISABLED, no code, before they are
+    configured: commissioning step 3), listen-only went READY and faulted VALVE_FAULT 200 ms
+    later (no enable commands sent). It waits in WAIT_SENSORS, all frames valid."""
+    from plant_emulator.valve_driver import ValveFault
+
+    monkeypatch.setattr(EmulatorNode, "_stop_cause", lambda self, t_ns: ValveFault.NONE)
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"))
+    buses = memory_buses(net, "controller")
+    ctl = ControllerNode(RIG, CFG, scenario, buses, design(CFG, RIG), listen_only=True)
+    try:
+        for k in range(300):
+            emu.cycle(k, k * PERIOD)
+            wait_for(ctl, ctl.expected(k), k * PERIOD, 0.01)
+            ctl.cycle(k, k * PERIOD)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    assert [m for _, m, _ in ctl.transitions] == ["WAIT_SENSORS"], ctl.transitions
+    assert ctl.rejected == {}
