@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from hil.nodeconfig import NodeConfig, load_node_config
+from hil.scenario import load_scenario
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 CONFIGS = sorted(DEPLOY.glob("*.toml"))
@@ -27,6 +28,17 @@ def test_every_deploy_config_loads(path: Path) -> None:
     assert cfg.realtime.lock_memory and cfg.realtime.freeze_gc
     assert cfg.log.dir == "/var/log/hil"
     assert cfg.limits == NodeConfig().limits  # written out, equal to the defaults
+    # the platform's orientation: a leg-space scenario drives the legs against each other
+    scenario = load_scenario(cfg.scenario.name)
+    assert scenario.task is not None, scenario.name
+
+
+def test_the_unit_can_never_start_at_boot() -> None:
+    """No [Install] section: `systemctl enable` refuses it (a boot would start the rig)."""
+    text = (DEPLOY / "hil-controller.service").read_text()
+    sections = [line.strip() for line in text.splitlines() if line.startswith("[")]
+    assert sections == ["[Unit]", "[Service]"]
+    assert "WantedBy=" not in text
 
 
 def test_channels() -> None:
