@@ -270,6 +270,9 @@ class EmulatorNode:
                     VALVE_MODES[int(v["Mode"])],
                 )
         elif msg.arbitration_id == self.hb_id:
+            # the drivers' heartbeat consumer: every frame that passed the checks, also the
+            # ones the debounce after a bad frame holds back (they are heartbeats received)
+            self._hb_valid_ns = t_ns
             self._heartbeat(t_ns)
 
     def _heartbeat(self, t_ns: int) -> None:
@@ -277,7 +280,6 @@ class EmulatorNode:
         hb = self.parser.values("CTRL_HEARTBEAT")
         if hb is None:
             return
-        self._hb_valid_ns = t_ns
         state = int(hb["State"])
         if state == SAFE and self.safe_since_step is None:
             self.safe_since_step = self.step_k
