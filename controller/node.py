@@ -165,7 +165,7 @@ class ControllerNode:
         self.period_ns = cfg.loop.period_ns
         self.db = {"valves": load_bus("valves"), "sensors": load_bus("sensors")}
         self._rx_ids = {bus: consumed_ids(db, "controller") for bus, db in self.db.items()}
-        self.packer = Packer(self.db["valves"])
+        self.packer = Packer(self.db["valves"], fd=cfg.buses.valves.fd)
         self.pos = [f"POS_{i + 1}" for i in range(self.n)]
         self.pres = [f"PRES_{i + 1}" for i in range(self.n)]
         self.status = [f"VALVE_STATUS_{i + 1}" for i in range(self.n)]

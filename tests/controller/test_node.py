@@ -835,3 +835,33 @@ def test_a_listen_only_controller_stays_in_wait_sensors(monkeypatch: pytest.Monk
         close_all([*emu.buses.values(), *ctl.buses.values()])
     assert [m for _, m, _ in ctl.transitions] == ["WAIT_SENSORS"], ctl.transitions
     assert ctl.rejected == {}
+
+
+def test_fd_buses_carry_fd_frames_both_ways() -> None:
+    """``buses.*.fd = true``: the nodes' packers sent classic frames (the parsers then took
+    them as other traffic on an FD node only by luck of accept_fd); now FD, and the run
+    starts as on classic buses."""
+    from hil.can.bus import BusConfig
+
+    cfg = with_changes(
+        CFG,
+        buses={
+            "valves": BusConfig("virtual", "valves", fd=True),
+            "sensors": BusConfig("virtual", "sensors", fd=True),
+        },
+    )
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    rec = MemoryRecorder()
+    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG), rec)
+    try:
+        for k in range(100):
+            _step(k, emu, ctl)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    assert ctl.mode is Mode.RUNNING and ctl.rejected == {}
+    assert emu.counters.frames_rejected == 0
+    sent = [msg for _, msg, _, tx in rec.frames if tx]
+    got = [msg for _, msg, _, tx in rec.frames if not tx]
+    assert sent and got and all(m.is_fd for m in sent + got)
