@@ -13,7 +13,7 @@ import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 from hil.can.bus import BusConfig
 from hil.errors import ConfigError
@@ -34,18 +34,25 @@ class BusesSection:
     sensors: BusConfig = field(default_factory=lambda: BusConfig("virtual", "sensors"))
 
 
+#: Lowest loop rate [Hz]: the 10 ms frames (CTRL_HEARTBEAT, ESTOP) go out once per cycle at
+#: most, and must at their DBC cycle time.
+MIN_RATE_HZ: Final = 100.0
+
+
 @dataclass(frozen=True, kw_only=True)
 class LoopSection:
     """The control loop."""
 
     # the range `validate` enforces (also on --rate); here it gives the unit hint ("0.5 Hz");
-    # below 10 Hz no timeout within its own range (at most 1 s) spans a few periods
+    # below 100 Hz the nodes cannot send their 10 ms frames (CTRL_HEARTBEAT, the emulated
+    # panel's ESTOP: one per cycle at most) within the receivers' 25 ms timeout (2.5 x the
+    # DBC cycle time): at 38 Hz every one arrived stale and the run never started
     rate: float = quantity(
         "Hz",
         "f_s",
         "docs/can.md: 500 Hz fits two classic buses",
         default=500.0,
-        plausible=("10 Hz", "10 kHz"),
+        plausible=("100 Hz", "10 kHz"),
     )
     mode: TimingMode = "realtime"
     # a peer's step takes microseconds to seconds (slow VMs: tens of ms); an hour is no wait
@@ -68,8 +75,11 @@ class LoopSection:
 
     def validate(self) -> None:
         """The rate must give an integer number of microseconds per period."""
-        if not 10.0 <= self.rate <= 10_000.0:
-            raise ConfigError(f"rate: must be 10 Hz .. 10 kHz, got {self.rate:g} Hz")
+        if not MIN_RATE_HZ <= self.rate <= 10_000.0:
+            raise ConfigError(
+                f"rate: must be 100 Hz .. 10 kHz (the 10 ms frames go out once per cycle at "
+                f"most), got {self.rate:g} Hz"
+            )
         if self.transport_delay not in (0, 1, 2):
             raise ConfigError(f"transport_delay: must be 0, 1 or 2, got {self.transport_delay}")
 

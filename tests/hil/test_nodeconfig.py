@@ -65,6 +65,20 @@ def test_bad_files(tmp_path: Path, text: str, needle: str) -> None:
     assert "\n" not in str(exc.value)
 
 
+@pytest.mark.parametrize(("rate", "ok"), [(38.0, False), (99.9, False), (100.0, True), (1e4, True)])
+def test_the_loop_rate_must_carry_the_10_ms_frames(tmp_path: Path, rate: float, ok: bool) -> None:
+    """At 10-99 Hz the heartbeat and the emulated ESTOP (one per cycle at most) arrived
+    staler than their 25 ms timeout: the run never started and said OK."""
+    p = tmp_path / "rate.toml"
+    timeouts = '[timeouts]\nsensor_timeout = "25 ms"\nvalve_watchdog = "25 ms"\n'
+    p.write_text(f'[loop]\nrate = "{rate} Hz"\n{timeouts}')
+    if ok:
+        assert load_node_config(p).loop.rate == rate
+    else:
+        with pytest.raises(ConfigError, match=r"loop.rate = .* 100 Hz \.\. 10 kHz"):
+            load_node_config(p)
+
+
 def test_with_changes_overrides_sections() -> None:
     cfg = with_changes(NodeConfig(), loop={"mode": "lockstep"}, rig="my.toml")
     assert cfg.loop.mode == "lockstep"
