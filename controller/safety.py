@@ -29,7 +29,8 @@ TRACKING_ERROR          6     reserved, not checked (the paper's start transient
 STROKE_LIMIT            7     ``y`` outside ``[stroke_min + stroke_margin,          `check`
                               stroke_max - stroke_margin]``, or
                               ``|ydot| > velocity_max``
-PRESSURE_LIMIT          8     ``p1`` or ``p2 > pressure_max``                       `check`
+PRESSURE_LIMIT          8     ``p1`` or ``p2 > pressure_max``, or                   `check`
+                              ``< pressure_min`` (a failed transducer)
 CYCLE_OVERRUN           9     more than ``overrun_budget`` missed deadlines within  `check`
                               the last ``overrun_window`` of schedule time (0:
                               since start; `hil.runtime.overruns`)
@@ -46,8 +47,9 @@ law's own saturation (``u_limit_m``) and smooth output keep both inactive in nor
 the law is not told when they act.
 
 Order of the checks: non-finite values first (INTERNAL: a NaN compares false with every
-limit), then CYCLE_OVERRUN, STROKE_LIMIT (position, then velocity), PRESSURE_LIMIT; the first
-failing one is reported, for the lowest leg. A value exactly at a limit passes.
+limit), then CYCLE_OVERRUN, STROKE_LIMIT (position, then velocity), PRESSURE_LIMIT (above,
+then below, reading by reading); the first failing one is reported, for the lowest leg. A
+value exactly at a limit passes.
 """
 
 from __future__ import annotations
@@ -135,13 +137,19 @@ def _first_fault(
                 Fault.STROKE_LIMIT,
                 f"leg {i + 1}: velocity {v:.4f} m/s beyond +/-{v_max:g} m/s",
             )
-    p_max = limits.pressure_max
+    p_max, p_min = limits.pressure_max, limits.pressure_min
     for name, arr in (("p1", p1), ("p2", p2)):
         for i, v in enumerate(arr):
             if v > p_max:
                 return (
                     Fault.PRESSURE_LIMIT,
                     f"leg {i + 1}: {name} {v / 1e6:.3f} MPa above {p_max / 1e6:g} MPa",
+                )
+            if v < p_min:
+                return (
+                    Fault.PRESSURE_LIMIT,
+                    f"leg {i + 1}: {name} {v / 1e6:.3f} MPa below {p_min / 1e6:g} MPa "
+                    "(a failed transducer?)",
                 )
     return None
 
@@ -210,7 +218,7 @@ def check(
     assert p1 is not None and p2 is not None and prev is not None
     lo = limits.stroke_min + limits.stroke_margin
     hi = limits.stroke_max - limits.stroke_margin
-    v_max, p_max = limits.velocity_max, limits.pressure_max
+    v_max, p_max, p_min = limits.velocity_max, limits.pressure_max, limits.pressure_min
     # all well, shown with a few builtin calls per input (a sum is finite only if every term
     # is); otherwise the checks one by one, which find and name the first failing one
     if not (
@@ -223,6 +231,8 @@ def check(
         and max(ydot) <= v_max
         and max(p1) <= p_max
         and max(p2) <= p_max
+        and min(p1) >= p_min
+        and min(p2) >= p_min
     ):
         found = _first_fault(limits, y, ydot, p1, p2, u, prev, overruns)
         if found is not None:

@@ -206,6 +206,17 @@ class Limits:
         default=23e6,
         plausible=("10 bar", "2000 bar"),
     )
+    # gauge pressure: the chambers hold at least tank pressure (>= 0); a reading below it is a
+    # transducer's broken wire or supply (the DBC's floor is -1 bar) and would drive the law
+    # full stroke the wrong way
+    pressure_min: float = quantity(
+        "Pa",
+        "-",
+        "smallest allowed p1, p2 (below tank pressure: a failed transducer)",
+        check=lambda x: True,  # any sign: gauge pressure; the range and `validate` bound it
+        default=-0.5e5,
+        plausible=("-1 bar", "100 bar"),
+    )
     # no plausible range: `validate` bounds it to (0, 100] %
     spool_max: float = quantity(
         "percent", "-", "command saturation, % of x_v,max (at most 100)", default=100.0
@@ -246,6 +257,11 @@ class Limits:
             raise ConfigError(
                 f"stroke_margin: soft limits [{lo:g}, {hi:g}] m are empty (stroke_min "
                 f"{self.stroke_min:g} m, stroke_max {self.stroke_max:g} m)"
+            )
+        if not self.pressure_min < self.pressure_max:
+            raise ConfigError(
+                f"pressure_min: must be below pressure_max ({self.pressure_max / 1e5:g} bar), "
+                f"got {self.pressure_min / 1e5:g} bar"
             )
         if self.spool_max > 100.0:
             raise ConfigError(f"spool_max: must be <= 100 %, got {self.spool_max:g} %")

@@ -63,6 +63,8 @@ LIMIT_CASES = [
     ("ydot", -LIM.velocity_max, -LIM.velocity_max - 1e-9, Fault.STROKE_LIMIT),
     ("p1", LIM.pressure_max, LIM.pressure_max + 1.0, Fault.PRESSURE_LIMIT),
     ("p2", LIM.pressure_max, LIM.pressure_max + 1.0, Fault.PRESSURE_LIMIT),
+    ("p1", LIM.pressure_min, LIM.pressure_min - 1.0, Fault.PRESSURE_LIMIT),
+    ("p2", LIM.pressure_min, LIM.pressure_min - 1.0, Fault.PRESSURE_LIMIT),
 ]
 
 
@@ -83,6 +85,16 @@ def test_stroke_detail_names_value_and_soft_limits() -> None:
     bad = run(with_value("y", 0, 2.3))
     assert bad.detail == (
         f"leg 1: stroke 2.3000 m outside the soft limits [{LO:g}, {HI:g}] m at t = 1.250 s"
+    )
+
+
+def test_a_pressure_below_tank_names_a_failed_transducer() -> None:
+    """A broken wire reads the DBC's floor, -1 bar: the law drove the leg full stroke the
+    wrong way, and only the stroke limit stopped it, 2 m later."""
+    bad = run(with_value("p1", 0, -1e5))
+    assert bad.fault is Fault.PRESSURE_LIMIT
+    assert (
+        bad.detail == "leg 1: p1 -0.100 MPa below -0.05 MPa (a failed transducer?) at t = 1.250 s"
     )
 
 
@@ -279,7 +291,7 @@ def _reference_check(
             return Fault.STROKE_LIMIT, f"leg {i + 1}: velocity", ()
     for name, arr in (("p1", p1), ("p2", p2)):
         for i, v in enumerate(arr):
-            if v > lim.pressure_max:
+            if v > lim.pressure_max or v < lim.pressure_min:
                 return Fault.PRESSURE_LIMIT, f"leg {i + 1}: {name}", ()
     step, s_max = lim.spool_step_max, lim.spool_max
     out = tuple(
@@ -302,8 +314,8 @@ def _near(*points: float) -> st.SearchStrategy[float]:
 INPUTS = {
     "y": ((LO / 2, HI / 2), (LO, HI)),
     "ydot": ((-LIM.velocity_max / 2, LIM.velocity_max / 2), (-LIM.velocity_max, LIM.velocity_max)),
-    "p1": ((0.0, LIM.pressure_max / 2), (0.0, LIM.pressure_max)),
-    "p2": ((0.0, LIM.pressure_max / 2), (0.0, LIM.pressure_max)),
+    "p1": ((0.0, LIM.pressure_max / 2), (LIM.pressure_min, LIM.pressure_max)),
+    "p2": ((0.0, LIM.pressure_max / 2), (LIM.pressure_min, LIM.pressure_max)),
     "u": ((-LIM.spool_max, LIM.spool_max), (-LIM.spool_max, LIM.spool_max)),
     "u_prev": ((-LIM.spool_max, LIM.spool_max), (-LIM.spool_max, LIM.spool_max)),
 }
