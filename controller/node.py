@@ -623,9 +623,13 @@ class ControllerNode:
         ready = True  # the valve side, for WAIT_SENSORS -> READY only
         if self.mode is Mode.WAIT_SENSORS:
             # listen-only: never READY (it sends no enable command: it would time out there)
-            ready = not self.listen_only and valves_valid and all(
-                v is not None and v["State"] == DISABLED and not v["FaultCode"]
-                for v in map(values, self.status)
+            ready = (
+                not self.listen_only
+                and valves_valid
+                and all(
+                    v is not None and v["State"] == DISABLED and not v["FaultCode"]
+                    for v in map(values, self.status)
+                )
             )
         key = (
             sensors_valid,

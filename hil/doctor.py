@@ -52,7 +52,6 @@ LISTEN_CYCLES: Final = 5
 DEFAULT_MIN_FREE_BYTES: Final = 1_000_000_000
 #: Frames only a controller sends: heard on the valves bus, another controller is running.
 CONTROLLER_FRAMES: Final = ("CTRL_HEARTBEAT", "VALVE_CMD_")
-_VALVE_STATES: Final = ("INIT", "DISABLED", "ENABLED", "FAULT", "SAFE")
 _E2E_FAILURES: Final = tuple(
     r for r in FrameResult if r not in (FrameResult.OK, FrameResult.UNKNOWN_ID, FrameResult.TIMEOUT)
 )
@@ -237,11 +236,16 @@ def check_socketcan(
     return out + parse_ip_link(proc.stdout, bus)
 
 
-def _reported_signal(name: str) -> str | None:
-    """The signal of a message the report shows (E-stop request, valve state)."""
+def _reported_signals(name: str) -> tuple[str, ...]:
+    """The signals of a message the report judges (E-stop request, valve state and fault
+    code, a sensor's own Status)."""
     if name == "ESTOP":
-        return "StopRequest"
-    return "State" if name.startswith("VALVE_STATUS_") else None
+        return ("StopRequest",)
+    if name.startswith("VALVE_STATUS_"):
+        return ("State", "FaultCode")
+    if name.startswith(("POS_", "PRES_")):
+        return ("Status",)
+    return ()
 
 
 def _stamp_ns(msg: can.Message) -> int:
@@ -259,13 +263,13 @@ def listen(
     dbs: Mapping[str, Database],
     duration_s: float,
     now_ns: Callable[[], int] = time.time_ns,
-) -> tuple[dict[str, dict[str, float]], dict[str, set[str]]]:
+) -> tuple[dict[str, dict[str, dict[str, float]]], dict[str, set[str]]]:
     """Feed every frame of ``buses`` to its parser for ``duration_s``.
 
-    Returns the last values seen per message (also of frames that later failed) and the
-    controller-only frames heard per bus (another controller is running).
+    Returns the last values of the `_reported_signals` per message (of its last valid
+    frame) and the controller-only frames heard per bus (another controller is running).
     """
-    last: dict[str, dict[str, float]] = {bus: {} for bus in buses}
+    last: dict[str, dict[str, dict[str, float]]] = {bus: {} for bus in buses}
     foreign: dict[str, set[str]] = {bus: set() for bus in buses}
     names = {bus: {m.frame_id: m.name for m in db.messages} for bus, db in dbs.items()}
     deadline = time.monotonic() + duration_s
@@ -280,9 +284,9 @@ def listen(
                 p = parsers[bus_name]
                 if p.update(msg, _stamp_ns(msg)) is not FrameResult.OK:
                     continue
-                signal = _reported_signal(name)
-                if signal is not None and (v := p.values(name)) is not None:
-                    last[bus_name][name] = float(v[signal])
+                signals = _reported_signals(name)
+                if signals and (v := p.values(name)) is not None:
+                    last[bus_name][name] = {sig: float(v[sig]) for sig in signals}
         if final:
             break
         time.sleep(0.0005)
@@ -292,7 +296,17 @@ def listen(
     return last, foreign
 
 
-def _classify(st: MessageState, value: float | None, window: str) -> tuple[Status, str]:
+def _label(db: Database, message: str, signal: str, value: float) -> str:
+    """The DBC's name of a value-table signal's value (the number if it has none)."""
+    choices = db.get_message_by_name(message).get_signal_by_name(signal).choices
+    if not choices or int(value) not in choices:
+        return f"{value:g}"
+    return str(choices[int(value)])
+
+
+def _classify(
+    st: MessageState, values: Mapping[str, float] | None, window: str, db: Database
+) -> tuple[Status, str]:
     """Status and text of one consumed message after listening (see `device_results`)."""
     ok = st.counts[FrameResult.OK]
     bad = {r.name: n for r in _E2E_FAILURES if (n := st.counts[r])}
@@ -305,12 +319,21 @@ def _classify(st: MessageState, value: float | None, window: str) -> tuple[Statu
         return "fail", f"invalid ({why}; {ok} frames OK in {window})"
     status: Status = "warn" if late else "pass"
     text = f"heard, {ok} frames" + (f", {late}x later than its timeout" if late else "")
-    if st.name == "ESTOP" and value:
+    if values is None:
+        return status, text
+    if st.name == "ESTOP" and values["StopRequest"]:
         return "fail", f"{text}, STOP requested (release it)"
-    if st.name.startswith("VALVE_STATUS_") and value is not None:
-        label = _VALVE_STATES[int(value)] if 0 <= value < len(_VALVE_STATES) else f"{value:g}"
-        text += f", state {label}"
-        if label in ("FAULT", "SAFE"):
+    if values.get("Status"):  # the sensor says: not to be used
+        label = _label(db, st.name, "Status", values["Status"])
+        return "fail", f"{text}, Status {label} (the controller will not start)"
+    if st.name.startswith("VALVE_STATUS_"):
+        state = _label(db, st.name, "State", values["State"])
+        code = _label(db, st.name, "FaultCode", values["FaultCode"])
+        text += f", state {state} ({code})"
+        if state == "ENABLED":  # no controller runs yet: nothing may have enabled it
+            return "fail", f"{text}: enabled with no controller running"
+        # without a controller its heartbeat is lost: that code is expected
+        if state in ("FAULT", "SAFE") or code not in ("NONE", "HEARTBEAT_LOST"):
             status = "warn"
     return status, text
 
@@ -319,7 +342,7 @@ def device_results(
     bus: str,
     parser: Parser,
     db: Database,
-    last: Mapping[str, float],
+    last: Mapping[str, Mapping[str, float]],
     duration_s: float,
 ) -> list[CheckResult]:
     """Per consumed message of one bus: heard, silent or invalid with the reason.
@@ -331,7 +354,7 @@ def device_results(
     window = f"{duration_s * 1e3:.0f} ms"
     out: list[CheckResult] = []
     for name in parser.names:
-        status, text = _classify(parser.state(name), last.get(name), window)
+        status, text = _classify(parser.state(name), last.get(name), window, db)
         out.append(CheckResult(f"{bus}: {name}", status, f"{device_name(db, name)}: {text}"))
     return out
 

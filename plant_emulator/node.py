@@ -116,8 +116,8 @@ class EmulatorNode:
         self.lockstep = cfg.loop.mode == "lockstep"
         self.db = {"valves": load_bus("valves"), "sensors": load_bus("sensors")}
         self._rx_ids = {bus: consumed_ids(db, "emulator") for bus, db in self.db.items()}
-        buses = {"valves": cfg.buses.valves, "sensors": cfg.buses.sensors}
-        self.packer = {name: Packer(db, fd=buses[name].fd) for name, db in self.db.items()}
+        fd = {"valves": cfg.buses.valves.fd, "sensors": cfg.buses.sensors.fd}
+        self.packer = {name: Packer(db, fd=fd[name]) for name, db in self.db.items()}
         self.cmd_names = [f"VALVE_CMD_{i + 1}" for i in range(self.n)]
         self.status_names = [f"VALVE_STATUS_{i + 1}" for i in range(self.n)]
         self.sensor_names = [(f"POS_{i + 1}", f"PRES_{i + 1}") for i in range(self.n)]

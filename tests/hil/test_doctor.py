@@ -14,6 +14,8 @@ import pytest
 
 from hil.can.bus import BusConfig
 from hil.can.database import load_bus
+from hil.can.packer import Packer
+from hil.can.parser import FrameResult, Parser
 from hil.cli.main import main
 from hil.config import load_rig
 from hil.doctor import (
@@ -118,7 +120,8 @@ def test_doctor_passes_with_the_emulator_running(tmp_path: Path) -> None:
     for i in range(1, 5):
         assert rows[f"sensors: POS_{i}"].status in ("pass", "warn")
         assert rows[f"sensors: PRES_{i}"].detail.startswith(f"PRES_{i} (chamber pressures")
-        assert "state DISABLED" in rows[f"valves: VALVE_STATUS_{i}"].detail
+        # no controller runs: its heartbeat is lost, which the drivers report (expected)
+        assert rows[f"valves: VALVE_STATUS_{i}"].detail.endswith("state DISABLED (HEARTBEAT_LOST)")
     assert rows["sensors: ESTOP"].detail.startswith("ESTOP (emergency-stop panel): heard")
     assert rows["log folder"].status == "pass"
     assert any(c.name == "realtime" and c.status == "pass" for c in report.checks)
@@ -153,6 +156,36 @@ def test_corrupted_frames_are_invalid_with_the_reason(tmp_path: Path) -> None:
     (name,) = failed(report)
     assert name == "sensors: PRES_2"
     assert failed(report)[name].startswith("PRES_2 (chamber pressures of leg 2): invalid (CRC x")
+
+
+def test_a_sensor_whose_own_status_is_not_ok_fails(tmp_path: Path) -> None:
+    """A displacement sensor reporting NO_MAGNET, a pressure sensor FAULT: both passed, and
+    the controller then never started, naming nothing."""
+    config = write_config(tmp_path)
+    with emulator(config, ("status:POS_1=2", "status:PRES_3=3")):
+        report = doctor(config)
+    got = failed(report)
+    assert set(got) == {"sensors: POS_1", "sensors: PRES_3"}, got
+    assert got["sensors: POS_1"].endswith(", Status NO_MAGNET (the controller will not start)")
+    assert got["sensors: PRES_3"].endswith(", Status FAULT (the controller will not start)")
+
+
+def test_a_valve_enabled_with_no_controller_fails() -> None:
+    """`_classify` of a valve status heard ENABLED (no controller runs during the doctor)."""
+    from hil.doctor import _classify
+
+    db = load_bus("valves")
+    parser, packer = Parser(db, ["VALVE_STATUS_1"]), Packer(db)
+    for k in range(3):  # valid: the debounce's 3 OK frames
+        frame = packer.pack("VALVE_STATUS_1", {"State": 2, "SpoolActual": 0.0, "FaultCode": 0}, 0)
+        assert parser.update(frame, k * 2_000_000) is FrameResult.OK
+    st = parser.state("VALVE_STATUS_1")
+    status, text = _classify(st, {"State": 2.0, "FaultCode": 0.0}, "50 ms", db)
+    assert status == "fail" and text.endswith(
+        "state ENABLED (NONE): enabled with no controller running"
+    )
+    status, text = _classify(st, {"State": 1.0, "FaultCode": 7.0}, "50 ms", db)
+    assert status == "warn" and text.endswith("state DISABLED (ESTOP)")
 
 
 def test_pressed_estop_fails(tmp_path: Path) -> None:
