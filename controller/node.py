@@ -265,6 +265,8 @@ class ControllerNode:
         self._enable_timeout_ns = round(cfg.timeouts.enable_timeout * 1e9)
         self._t_ready_ns = 0  # when READY began (the valves were asked to enable)
         self._t_disabled_ns = 0  # when the outputs were last disabled (from the start: 0)
+        #: What WAIT_SENSORS last waited for (a sensor's reason, a valve's state), "" if none.
+        self.waiting_for = ""
         self._runaway_noted = False  # a driver ENABLED against the disable commands, logged
         self._startup_deadline_ns = self._duration_ns + self._allowance_ns
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
@@ -631,6 +633,8 @@ class ControllerNode:
                     for v in map(values, self.status)
                 )
             )
+            if detail or not ready:  # what it waits for, for a run that never starts
+                self.waiting_for = detail or self._not_ready(states)
         key = (
             sensors_valid,
             valves_enabled,
@@ -644,6 +648,20 @@ class ControllerNode:
         if inputs is None:
             inputs = self._inputs_seen[key] = Inputs(*key)
         return inputs
+
+    def _not_ready(self, states: list[float | None]) -> str:
+        """Why the valve side keeps WAIT_SENSORS: the first driver not DISABLED without a
+        code (or unheard), or listen-only."""
+        if self.listen_only:
+            return "listen-only (never enables the valves)"
+        vp = self.parser["valves"]
+        for i, state in enumerate(states):
+            if state is None:
+                return f"{self.status[i]}: {_reason(vp, self.status[i])}"
+            v = vp.values(self.status[i])
+            if state != DISABLED or (v is not None and v["FaultCode"]):
+                return self._valve_detail(i)
+        return ""
 
     def _valve_detail(self, i: int) -> str:
         """Valve ``i``'s reported state and fault code, by the DBC's names, e.g.
@@ -864,6 +882,7 @@ class ControllerNode:
             "fault": self.fault.name,
             "fault_detail": self.fault_detail,
             "started": self.runs > 0,  # RUNNING was reached at least once
+            "waiting_for": self.waiting_for,
             "law_calls": self.law_calls,
             "frames_sent": self.frames_sent,
             "frames_received": self.frames_received,

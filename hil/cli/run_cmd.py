@@ -246,6 +246,7 @@ def render(s: dict[str, Any], out: Path) -> str:
             ""
             if ctl.get("started", True)
             else " - never RUNNING: the sensors or valves never got ready"
+            + (f" (last: {ctl['waiting_for']})" if ctl.get("waiting_for") else "")
         ),
     ]
     tr = ctl.get("tracking", {})

@@ -865,3 +865,24 @@ def test_fd_buses_carry_fd_frames_both_ways() -> None:
     sent = [msg for _, msg, _, tx in rec.frames if tx]
     got = [msg for _, msg, _, tx in rec.frames if not tx]
     assert sent and got and all(m.is_fd for m in sent + got)
+
+
+def test_a_run_that_never_starts_says_what_it_waited_for() -> None:
+    """A displacement sensor reporting INIT for good: WAIT_SENSORS until the run's time is
+    up; the summary said only "never got ready", now which message and why."""
+    from plant_emulator.faults import FaultPlan
+
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 0.1)
+    emu = EmulatorNode(
+        RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse(["status:POS_2=1"])
+    )
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
+    try:
+        for k in range(100):
+            _step(k, emu, ctl)
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    summary = ctl.summary()
+    assert summary["started"] is False
+    assert summary["waiting_for"] == "POS_2: Status INIT"
