@@ -232,10 +232,18 @@ def _leg(spec: LegSpec) -> LegScenario:
     return LegScenario(spec.reference.sinusoid(), load, model)
 
 
-def load_scenario(name_or_path: str, n_legs: int = 4, duration_s: float | None = None) -> Scenario:
+def load_scenario(
+    name_or_path: str,
+    n_legs: int = 4,
+    duration_s: float | None = None,
+    *,
+    text: str | None = None,
+) -> Scenario:
     """A built-in scenario by name, or one read from a TOML file.
 
-    ``duration_s`` (if given) overrides the scenario's own duration.
+    ``duration_s`` (if given) overrides the scenario's own duration. ``text``: the file's
+    contents, read elsewhere (a log's ``scenario-<file>`` attachment); ``name_or_path`` then
+    only names it (and gives the default name, its stem).
     """
     if duration_s is not None:
         check_duration_s(duration_s, "scenario.duration")
@@ -251,7 +259,7 @@ def load_scenario(name_or_path: str, n_legs: int = 4, duration_s: float | None =
             f"scenario {name_or_path!r}: unknown (built-in: {', '.join(BUILTIN)}; or a .toml file)"
         )
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        data = tomllib.loads(p.read_text(encoding="utf-8") if text is None else text)
     except FileNotFoundError as err:
         raise ConfigError(f"{p}: no such scenario file") from err
     except tomllib.TOMLDecodeError as err:

@@ -20,6 +20,7 @@ import json
 import tomllib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import can
@@ -142,6 +143,25 @@ def recorded_config(log: LogFile) -> tuple[NodeConfig, RigParams]:
     return cfg, rig
 
 
+def recorded_scenario(log: LogFile, name: str) -> str | None:
+    """The scenario file a controller log was made with, as the node attached it
+    (``scenario-<file name>``, `hil.session.open_log`); None for a built-in scenario.
+
+    The replay uses this copy, not the file at the recorded path: that may have changed
+    since (a false verdict on the controller) or not be there (another folder, machine).
+    """
+    if not name.endswith(".toml"):
+        return None
+    wanted = f"scenario-{Path(name).name}"
+    for att_name, _media, data in log.attachments():
+        if att_name == wanted:
+            try:
+                return data.decode("utf-8")
+            except UnicodeDecodeError:
+                raise LogFileError(f"{log.path}: the attached {wanted} is not UTF-8") from None
+    raise LogFileError(f"{log.path}: scenario {name} is not attached (no {wanted})")
+
+
 def _inputs(log: LogFile) -> Iterator[tuple[str, can.Message | int, int]]:
     """Frames in the order the node handled them (file order), with their cycle times, and
     the loop's overrun totals (``/controller/loop``, an int) where the node noted them."""
@@ -190,7 +210,12 @@ def check_controller(
     from hil.session import design
 
     cfg, rig = recorded_config(log)
-    scenario = load_scenario(cfg.scenario.name, rig.n_legs, cfg.scenario.duration)
+    scenario = load_scenario(
+        cfg.scenario.name,
+        rig.n_legs,
+        cfg.scenario.duration,
+        text=recorded_scenario(log, cfg.scenario.name),
+    )
     params = make_params(cfg, rig) if make_params is not None else design(cfg, rig, scenario)
     buses = {"valves": SinkBus("valves"), "sensors": SinkBus("sensors")}
     node = ControllerNode(rig, cfg, scenario, buses, params)

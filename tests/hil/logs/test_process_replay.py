@@ -173,3 +173,41 @@ def test_a_bad_record_is_a_one_line_error(
     assert main(["log", "check-controller", str(bad)]) == 1
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and why in err and "\n" not in err
+
+
+def test_a_scenario_file_replays_from_the_log_not_from_its_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The replay read the scenario at its recorded path: from another folder it failed, and
+    with the file edited since it gave a false FAIL. It uses the log's attached copy."""
+    run = tmp_path / "run"
+    run.mkdir()
+    monkeypatch.chdir(run)
+    (run / "small.toml").write_text(
+        '[default]\nreference = { amplitude = "0.05 m", frequency = "0.1 Hz" }\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", "--scenario", "small.toml", "--duration", "0.5", "--out", str(out)]) == 0
+    (run / "small.toml").write_text(  # edited after the run
+        '[default]\nreference = { amplitude = "0.06 m", frequency = "0.1 Hz" }\n'
+    )
+    for where in (run, tmp_path):  # beside the edited file, and where there is none
+        monkeypatch.chdir(where)
+        with open_log(out / "controller.mcap") as log:
+            report = check_controller(log)
+        assert report.ok and report.identical == report.frames > 0, report.mismatches[:3]
+
+
+def test_a_scenario_file_not_attached_is_a_one_line_error(tmp_path: Path) -> None:
+    path = tmp_path / "x.mcap"
+    with LogWriter(path) as w:
+        w.add_attachment("scenario-other.toml", b"", "application/toml")
+    with (
+        open_log(path) as log,
+        pytest.raises(
+            LogFileError, match=r"scenario a/small.toml is not attached \(no scenario-small.toml\)"
+        ),
+    ):
+        process_replay.recorded_scenario(log, "a/small.toml")
+    with open_log(path) as log:
+        assert process_replay.recorded_scenario(log, "paper") is None
