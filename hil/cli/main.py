@@ -9,7 +9,10 @@ status 1; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -63,6 +66,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `hil log decode X | head`: the reader has all it wanted
+        _quiet_stdout()
+        return 128 + signal.SIGPIPE  # what a shell reports for a tool its pipe ended
     except (HilError, OSError) as err:
         if args.debug:
             raise
@@ -73,6 +79,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"error: CAN bus: {type(err).__name__}: {err}", file=sys.stderr)
         return 1
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so the interpreter's final flush of the closed pipe does
+    not print its own error (Python's documented way, `signal` module notes on SIGPIPE)."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 def _is_bus_error(err: Exception) -> bool:

@@ -76,3 +76,23 @@ def test_an_unwritable_log_folder_names_the_option(
     assert main([cmd, "--bus", "virtual", "--duration", "0.1", "--out", str(tmp_path / "f")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"error: --out (log.dir): {tmp_path / 'f'} is a file, not a folder"]
+
+
+def test_a_closed_pipe_is_no_error(tmp_path: Path) -> None:
+    """`hil log decode X | head -1` printed `error: [Errno 32] Broken pipe`, exit 1: now
+    quiet, exit 141 (128 + SIGPIPE) as a shell reports for other tools."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    assert main(["run", "--duration", "0.2", "--out", str(out)]) == 0
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hil.cli.main", "log", "decode", str(out / "controller.mcap")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    assert proc.stdout.readline().startswith(b"{")
+    proc.stdout.close()  # the reader has all it wanted
+    err = proc.stderr.read().decode()
+    assert proc.wait(60) == 141 and err == "", err
