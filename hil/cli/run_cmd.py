@@ -233,13 +233,22 @@ def _transport(s: dict[str, Any]) -> str:
     return "SocketCAN" if interface == "socketcan" else f"python-can {interface}"
 
 
+def _simulated(s: dict[str, Any], ctl: dict[str, Any]) -> str:
+    """``40 s simulated``: the scenario's time, or, for a run stopped before its end (a signal,
+    ``--timeout``, a node that died), how far the controller's loop got of it."""
+    steps = ctl.get("loop", {}).get("steps")
+    if isinstance(steps, int) and steps / s["rate_hz"] < s["duration_s"]:
+        return f"{steps / s['rate_hz']:.1f} of {s['duration_s']:g} s simulated"
+    return f"{s['duration_s']:g} s simulated"
+
+
 def render(s: dict[str, Any], out: Path) -> str:
     """The one-screen summary."""
     ctl, emu = s.get("controller", {}), s.get("emulator", {})
     where = "one process, in-process bus" if s["embedded"] else "two processes, " + _transport(s)
     lines = [
         f"run: {'OK' if s['ok'] else 'FAILED: ' + s['reason']}  ({where}, {s['mode']}, "
-        f"{s['rate_hz']:g} Hz, {s['duration_s']:g} s simulated in {s['wall_s']:.1f} s wall)",
+        f"{s['rate_hz']:g} Hz, {_simulated(s, ctl)} in {s['wall_s']:.1f} s wall)",
         f"controller: final state {ctl.get('mode', '?')}, fault {ctl.get('fault', '?')}"
         + (f" ({ctl['fault_detail']})" if ctl.get("fault_detail") else "")
         + (

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -332,3 +333,23 @@ def test_a_run_that_never_started_prints_no_tracking_table(tmp_path: Path) -> No
     }
     text = render(summary, tmp_path)
     assert "never RUNNING" in text and "tracking error" not in text and "leg 1" not in text
+
+
+def test_a_run_stopped_early_says_how_far_it_got(tmp_path: Path) -> None:
+    """`--timeout 1` on a 20 s run said "20 s simulated"; it says how far the loop got."""
+    from hil.cli.run_cmd import render
+
+    loop: dict[str, Any] = {"mode": "lockstep", "steps": 2750}
+    summary: dict[str, Any] = {
+        "ok": False,
+        "reason": "timeout",
+        "embedded": True,
+        "mode": "lockstep",
+        "rate_hz": 500.0,
+        "duration_s": 20.0,
+        "wall_s": 1.0,
+        "controller": {"loop": loop},
+    }
+    assert "500 Hz, 5.5 of 20 s simulated in 1.0 s wall" in render(summary, tmp_path)
+    loop["steps"] = 10_012  # the whole scenario and its start
+    assert "500 Hz, 20 s simulated in 1.0 s wall" in render(summary, tmp_path)
