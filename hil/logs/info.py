@@ -357,7 +357,8 @@ def format_summary(s: dict[str, Any]) -> str:
     if s["loop"]:
         lp = s["loop"]
         lines.append(
-            f"control loop: {lp['samples']} samples, mean {lp['mean_period_s'] * 1e3:.4g} ms, "
+            f"control loop (schedule): {lp['samples']} samples, mean "
+            f"{lp['mean_period_s'] * 1e3:.4g} ms, "
             f"std {lp['std_period_s'] * 1e3:.3g} ms, max {lp['max_period_s'] * 1e3:.4g} ms"
             + (f", max lag {lp['max_lag_s'] * 1e3:.3g} ms" if lp["max_lag_s"] is not None else "")
         )

@@ -163,6 +163,11 @@ def plot_log(
             p = out / "loop_timing.png"
             _histogram(np.diff(c["t_ns"]) / 1e6, p)
             written.append(p)
+    elif "xv" in truth and truth["xv"].ndim == 2:  # an emulator's log: its spools alone
+        series = [("x_v (emulator)", (truth["t_ns"] - t0) / 1e9, truth["xv"], 1e3)]
+        p = out / "spool.png"
+        _per_leg_figure(series, "spool [mm]", "Spool positions (emulator, log time)", p)
+        written.append(p)
     written += _platform_figures(log, topics, out, t0, tick)
     if "p1" in truth and "p2" in truth and truth["p1"].ndim == 2:
         tt = (truth["t_ns"] - t0) / 1e9
@@ -245,9 +250,10 @@ def _histogram(period_ms: NDArray[np.float64], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 3.5), layout="constrained")
     ax.hist(period_ms, bins=100, log=True)
     ax.set(
-        xlabel="control period [ms]",
+        xlabel="scheduled control period [ms] (the cycles' t; a gap: skipped deadlines)",
         ylabel="count",
-        title=f"Loop timing: mean {period_ms.mean():.4g} ms, max {period_ms.max():.4g} ms",
+        title=f"Control periods on the schedule: mean {period_ms.mean():.4g} ms, "
+        f"max {period_ms.max():.4g} ms",
     )
     ax.grid(True)
     fig.savefig(path, dpi=100)

@@ -34,3 +34,19 @@ def test_nothing_to_plot(tmp_path: Path) -> None:
         pass
     with open_log(path) as log, pytest.raises(LogFileError, match="nothing to plot"):
         plot_log(log, tmp_path / "out")
+
+
+def test_an_emulator_log_gets_its_spool_figure(tmp_path: Path) -> None:
+    """logs.md promised the emulator's x_v in spool.png; only pressures.png came."""
+    path = tmp_path / "emulator.mcap"
+    with LogWriter(path) as w:
+        for k in range(50):
+            x = [[1e6 + k, 2e6, 1e-4 * k], [1e6, 2e6, -1e-4 * k]]  # (p1, p2, xv) of two legs
+            w.record(
+                "/emulator/truth",
+                k * 2_000_000,
+                {"p1": [r[0] for r in x], "p2": [r[1] for r in x], "xv": [r[2] for r in x]},
+            )
+    with open_log(path) as log:
+        names = sorted(p.name for p in plot_log(log, tmp_path / "out"))
+    assert names == ["pressures.png", "spool.png"]
