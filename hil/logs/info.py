@@ -8,6 +8,7 @@ and the tracking error max/RMS of each leg (from ``/controller/state``: ``e = y_
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Callable
@@ -228,7 +229,7 @@ def summarize(
             raise
         raise LogFileError(f"{log.path}: unexpected record on {topic}: {err!r}") from err
 
-    out["frames"] = _frame_rows(acc.ids, decoder)
+    out["frames"] = _frame_rows(acc.ids, decoder, _loop_period_s(meta))
     out["dbc_error"] = dbc_error
     out["events"] = {"counts_by_level": acc.level_counts, **acc.events}
     stats = meta.get(WRITER_STATS_METADATA, {})
@@ -253,15 +254,37 @@ def summarize(
     return out
 
 
+def _loop_period_s(meta: dict[str, dict[str, str]]) -> float | None:
+    """The recording node's loop period [s] (``loop.rate`` of its config), None without it."""
+    try:
+        rate = float(json.loads(meta["config"]["node_config"])["loop"]["rate"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return 1.0 / rate if math.isfinite(rate) and rate > 0 else None
+
+
+def _loop_synchronous(msg: Any) -> bool:
+    """The DBC's ``LoopSynchronous`` attribute of a cantools message (sent once per cycle)."""
+    attrs = getattr(getattr(msg, "dbc", None), "attributes", None) or {}
+    attr = attrs.get("LoopSynchronous")
+    return bool(attr is not None and attr.value)
+
+
 def _frame_rows(
-    ids: dict[tuple[str, int, bool, str], _IdStats], decoder: FrameDecoder
+    ids: dict[tuple[str, int, bool, str], _IdStats],
+    decoder: FrameDecoder,
+    loop_period_s: float | None = None,
 ) -> list[dict[str, Any]]:
+    """Per identifier and direction: count, rate, and its period against the DBC's (a
+    ``LoopSynchronous`` message's period is the recorded loop's, as the nodes send it)."""
     rows = []
     for (bus, ident, ext, direction), s in sorted(ids.items()):
         span_s = (s.last_ns - s.first_ns) / 1e9
         rate = (s.count - 1) / span_s if s.count > 1 and span_s > 0 else None
         msg = decoder.message_for(bus, ident, ext) if decoder else None
         period = msg.cycle_time / 1000.0 if msg is not None and msg.cycle_time else None
+        if period is not None and loop_period_s is not None and _loop_synchronous(msg):
+            period = loop_period_s
         ratio = (1.0 / rate) / period if rate and period else None
         rows.append(
             {

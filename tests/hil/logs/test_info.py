@@ -89,3 +89,36 @@ def test_missed_deadlines_from_the_loop_topic(tmp_path: Path) -> None:
 def test_no_loop_topic_no_missed_deadlines(figures: dict) -> None:
     assert figures["overruns"] is None
     assert "missed deadlines" not in format_summary(figures)
+
+
+def test_loop_synchronous_frames_follow_the_recorded_loop_rate(tmp_path: Path) -> None:
+    """A 100 Hz run: every once-per-cycle frame was OFF-RATE against the DBC's 2 ms."""
+    from hil.cli.main import main
+
+    config = Path(__file__).parents[2] / "vcan" / "files" / "vm-100hz.toml"
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "run",
+                "--config",
+                str(config),
+                "--bus",
+                "virtual",
+                "--duration",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    with open_log(out / "controller.mcap") as log:
+        rows = summarize(log)["frames"]
+    cmd = next(r for r in rows if r["message"] == "VALVE_CMD_1")
+    assert cmd["dbc_period_s"] == pytest.approx(0.01) and cmd["on_time"], cmd
+    hb = next(r for r in rows if r["message"] == "CTRL_HEARTBEAT")
+    assert hb["dbc_period_s"] == pytest.approx(0.01)  # its own 10 ms (not loop-synchronous)
+    assert all(r["on_time"] for r in rows if r["on_time"] is not None), [
+        r["message"] for r in rows if r["on_time"] is False
+    ]
