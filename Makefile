@@ -52,4 +52,4 @@ vcan: $(VENV)/.installed
 
 clean:
 	rm -rf $(VENV) out build .mypy_cache .ruff_cache .pytest_cache
-	find controller plant_emulator -maxdepth 1 \( -name '*.so' -o -name '*.native-sha256' \) -delete
+	rm -f $(foreach k,$(NATIVE:.py=),$(k)*.so $(k).native-sha256)
