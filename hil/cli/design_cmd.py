@@ -45,7 +45,8 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         choices=("rig", "ideal", "second_order"),
         default="rig",
         help="spool the discrete design models: the rig file's (what the controller node "
-        "uses), ideal (the paper's u = x_v) or second_order",
+        "uses), ideal (the paper's u = x_v) or second_order (default %(default)s; "
+        "`hil simulate --spool` defaults to ideal)",
     )
     p.add_argument("--rig", metavar="TOML", help="rig file overlaid on the shipped parameters")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")

@@ -45,29 +45,47 @@ def add_subparser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         "2 sin(pi/4 t) m, F_L = 6000 sin(pi/4 t) N (paper Sec. 5).",
     )
     p.add_argument("--scenario", default="paper", help="scenario name (only 'paper')")
-    p.add_argument("--duration", type=float, default=40.0, metavar="S", help="simulated time, s")
-    p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="controller rate, Hz")
     p.add_argument(
-        "--delay", type=int, default=1, metavar="N", help="transport delay, controller samples"
+        "--duration",
+        type=float,
+        default=40.0,
+        metavar="S",
+        help="simulated time, s (default %(default)g)",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=1000.0,
+        metavar="HZ",
+        help="controller rate, Hz (default %(default)g)",
+    )
+    p.add_argument(
+        "--delay",
+        type=int,
+        default=1,
+        metavar="N",
+        help="transport delay, controller samples (default %(default)s)",
     )
     p.add_argument(
         "--design",
         choices=("discrete", "naive"),
         default="discrete",
-        help="discrete: designed for the rate and delay; naive: continuous gains sampled",
+        help="discrete: designed for the rate and delay; naive: continuous gains sampled "
+        "(default %(default)s)",
     )
     p.add_argument(
         "--spool",
         choices=("ideal", "second_order", "rig"),
         default="ideal",
-        help="plant spool model: ideal (the paper's u = x_v), second_order, or the rig file's",
+        help="plant spool model: ideal (the paper's u = x_v), second_order, or the rig file's "
+        "(default %(default)s; `hil design --spool` defaults to rig)",
     )
     p.add_argument(
         "--valve-model",
         choices=("paper", "plant"),
         default="paper",
-        help="controller's orifice law: paper (exact square root) or plant (matched to the "
-        "emulator's laminar regularisation)",
+        help="controller's orifice law: paper (exact square root) or plant, matched to the "
+        "emulator's laminar regularisation (default %(default)s)",
     )
     p.add_argument("--rig", metavar="TOML", help="rig file overlaid on the shipped parameters")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.cli.main import main
+from hil.cli.main import build_parser, main
 
 
 def test_simulate_writes_trace_summary_and_figures(
@@ -99,3 +99,28 @@ def test_design_models_the_rig_spool_by_default(capsys: pytest.CaptureFixture[st
     assert rig_rep["discrete"]["spool_model"][0] == pytest.approx(2 * np.pi * 100)
     assert ideal_rep["discrete"]["K_a"] == [] and ideal_rep["discrete"]["spool_model"] is None
     assert len(rig_rep["discrete"]["poles_z"]) == len(ideal_rep["discrete"]["poles_z"]) + 2
+
+
+def _help(capsys: pytest.CaptureFixture[str], command: str) -> str:
+    """``hil COMMAND --help``, its whitespace (argparse's line wrapping) folded to single spaces."""
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_simulate_help_names_the_defaults(capsys: pytest.CaptureFixture[str]) -> None:
+    # the README's table relies on these defaults: the help must show the ones parsing gives
+    sim = build_parser().parse_args(["simulate", "--out", "x"])
+    des = build_parser().parse_args(["design"])
+    text = _help(capsys, "simulate")
+    assert f"simulated time, s (default {sim.duration:g})" in text
+    assert f"controller rate, Hz (default {sim.rate:g})" in text
+    assert f"controller samples (default {sim.delay})" in text
+    assert f"continuous gains sampled (default {sim.design})" in text
+    assert f"(default {sim.valve_model})" in text
+    # the two commands' --spool defaults differ, and each help says so
+    assert sim.spool != des.spool
+    assert f"(default {sim.spool}; `hil design --spool` defaults to {des.spool})" in text
+    text = _help(capsys, "design")
+    assert f"(default {des.spool}; `hil simulate --spool` defaults to {sim.spool})" in text
