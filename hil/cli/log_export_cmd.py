@@ -21,6 +21,7 @@ from hil.errors import LogFileError
 
 if TYPE_CHECKING:
     from hil.logs.export import VectorFormat
+    from hil.logs.reader import LogFile
 
 
 def add_subparser(cmds: LogCommands) -> None:
@@ -78,11 +79,6 @@ def _run(args: argparse.Namespace) -> int:
     _output_dir(args.csv, args.file, "--csv", "*.csv")
     for flag in ("candump", "asc", "blf"):
         _output_file(getattr(args, flag), args.file, f"--{flag}")
-    if args.csv is not None and args.dbc:
-        raise LogFileError(
-            "--dbc: export --csv writes the decoded topics as the run logged them; to decode "
-            "with another DBC use `hil log decode --dbc BUS=FILE`"
-        )
     if args.csv is not None and args.bus:
         raise LogFileError(
             "--bus: export --csv writes every topic (a decoded message's CSV is its bus's); "
@@ -94,6 +90,11 @@ def _run(args: argparse.Namespace) -> int:
         raise LogFileError("--channel: only for --asc or --blf (candump names the bus)")
     given = parse_channel_args(args.channel)
     with open_log(args.file) as log:
+        if args.csv is not None and args.dbc and _has_decoded(log):
+            raise LogFileError(
+                "--dbc: this log has decoded topics, which export --csv writes as the run "
+                "logged them; to decode with another DBC use `hil log decode --dbc BUS=FILE`"
+            )
         if args.csv is not None:
             prog = _progress(args, "export", log.message_count)
             counts = export_csv(log, args.csv, decoder=_decoder(args, log), tick=prog)
@@ -116,6 +117,13 @@ def _run(args: argparse.Namespace) -> int:
         prog.done()
     _print(args, figures, lambda: _format_export(figures))
     return 0
+
+
+def _has_decoded(log: LogFile) -> bool:
+    """The log holds ``/decoded/...`` topics (then export --csv writes those, no DBC used)."""
+    from hil.logs.schemas import DECODED_PREFIX
+
+    return any(t.topic.startswith(DECODED_PREFIX) for t in log.topics())
 
 
 def _exported_channels(specs: list[str], given: dict[str, int], buses: list[str] | None) -> None:

@@ -220,7 +220,34 @@ def test_dbc_for_one_bus_keeps_the_other_buses_attached_dbc(
     assert "the log has no bus 'nosuch'" in capsys.readouterr().err
     csv = ["log", "export", "--csv", str(tmp_path / "c"), "--dbc", f"valves={VALVES_DBC}"]
     assert main([*csv, str(sample.path)]) == 1
-    assert "--dbc: export --csv writes the decoded topics" in capsys.readouterr().err
+    assert "--dbc: this log has decoded topics, which export --csv writes" in (
+        capsys.readouterr().err
+    )
+
+
+def test_export_csv_decodes_raw_frames_with_dbc(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A log of raw frames only (python-can's MCAP writer, no DBC attached): `--dbc` was
+    refused with --csv too, though the help lists it; it decodes the frames."""
+    from hil.can.database import load_bus
+    from hil.can.packer import Packer
+    from hil.logs.writer import LogWriter
+
+    packer = Packer(load_bus("valves"))
+    path = tmp_path / "raw.mcap"
+    with LogWriter(path) as w:
+        for k in range(5):
+            msg = packer.pack("VALVE_CMD_1", {"SpoolSetpoint": k, "Enable": 1, "Mode": 1}, 0)
+            w.log_frame("valves", k * 2_000_000, msg.arbitration_id, bytes(msg.data), rx=False)
+    out = tmp_path / "csv"
+    assert main(["log", "export", str(path), "--csv", str(out)]) == 1
+    assert "no JSON topic" in capsys.readouterr().err
+    shipped = Path(__file__).parents[3] / "dbc" / "rig_valves.dbc"
+    assert main(["log", "export", str(path), "--csv", str(out), "--dbc", f"valves={shipped}"]) == 0
+    capsys.readouterr()
+    rows = (out / "decoded_VALVE_CMD_1.csv").read_text().splitlines()
+    assert len(rows) == 6 and rows[0].startswith("t_ns,")
 
 
 @pytest.mark.parametrize(
