@@ -140,6 +140,14 @@ def check_dbc() -> tuple[list[CheckResult], dict[str, Database]]:
     return out, dbs
 
 
+def _relink(channel: str, settings: str) -> str:
+    """The commands that change a CAN interface's settings: the kernel refuses them (EBUSY)
+    while it is up, so down, set, up."""
+    return f"ip link set {channel} down; ip link set {channel} type can {settings}; " + (
+        f"ip link set {channel} up"
+    )
+
+
 def parse_ip_link(text: str, bus: BusConfig) -> list[CheckResult]:
     """Bit rate and controller state of a SocketCAN channel from ``ip -details -json link``."""
     name = f"{bus.channel} link"
@@ -161,7 +169,7 @@ def parse_ip_link(text: str, bus: BusConfig) -> list[CheckResult]:
                 name,
                 "fail",
                 f"{bus.channel} runs at {bitrate} bit/s, the config says {bus.bitrate}: "
-                f"ip link set {bus.channel} type can bitrate {bus.bitrate}",
+                f"{_relink(bus.channel, f'bitrate {bus.bitrate}')}",
             )
         )
     if bus.fd and bus.data_bitrate is not None:
@@ -186,7 +194,7 @@ def parse_ip_link(text: str, bus: BusConfig) -> list[CheckResult]:
                 name,
                 "warn",
                 f"{bus.channel}: restart-ms 0, a bus-off is permanent: "
-                f"ip link set {bus.channel} type can restart-ms 100",
+                f"{_relink(bus.channel, f'bitrate {bus.bitrate} restart-ms 100')}",
             )
         )
     if not out:

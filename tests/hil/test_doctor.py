@@ -272,7 +272,10 @@ def test_ip_link_bitrate_and_state() -> None:
     slow = BusConfig("socketcan", "can0", 500_000)
     (bad,) = parse_ip_link(json.dumps(IP_CAN), slow)
     assert bad.status == "fail"
-    assert bad.detail.startswith("can0 runs at 1000000 bit/s, the config says 500000")
+    assert bad.detail == (
+        "can0 runs at 1000000 bit/s, the config says 500000: ip link set can0 down; "
+        "ip link set can0 type can bitrate 500000; ip link set can0 up"
+    )  # an up interface takes no new bit rate (EBUSY): the hint said only `type can bitrate`
     off = json.loads(json.dumps(IP_CAN))
     off[0]["linkinfo"]["info_data"].update(state="BUS-OFF", restart_ms=0)
     statuses = [(r.status, r.detail.split(": ")[1]) for r in parse_ip_link(json.dumps(off), bus)]
