@@ -22,7 +22,9 @@ SENSOR_INVALID          2     ``POS_i``/``PRES_i`` frame failed its E2E CRC, ali
                               counter, DLC or DBC range check
 VALVE_TIMEOUT           3     ``VALVE_STATUS_i`` lost or invalid while RUNNING      node [1]_
 VALVE_FAULT             4     a valve reports a state other than ENABLED while      node
-                              RUNNING
+                              RUNNING, is not ENABLED ``enable_timeout`` after
+                              READY, or still is that long after the disable
+                              commands began (any state)
 ESTOP                   5     ``ESTOP.StopRequest = 1`` on either bus               node
 TRACKING_ERROR          6     reserved, not checked (the paper's start transient    -
                               alone reaches 1.9 m of error)
