@@ -157,7 +157,8 @@ class EmulatorNode:
                 "CTRL_HEARTBEAT's cycle time at this loop rate); the valve drivers would go "
                 "SAFE between two heartbeats"
             )
-        self._hb_valid_ns: int | None = None  # when the last valid heartbeat arrived
+        self._hb_valid_ns: int | None = None  # when the last heartbeat received arrived
+        self._hb_consumed = False  # the heartbeat was valid (debounced) and not lost since
         #: what the drivers see of the stop chain at the last step (`driver_step`'s ``stop``)
         self.stop_cause = _ESTOP
         legs = scenario.legs[: self.n]
@@ -271,9 +272,11 @@ class EmulatorNode:
                     VALVE_MODES[int(v["Mode"])],
                 )
         elif msg.arbitration_id == self.hb_id:
-            # the drivers' heartbeat consumer: every frame that passed the checks, also the
-            # ones the debounce after a bad frame holds back (they are heartbeats received)
-            self._hb_valid_ns = t_ns
+            # the drivers' heartbeat consumer, once the heartbeat was valid (debounced): every
+            # frame that passed the checks, also the ones the debounce after a bad frame holds
+            # back (they are heartbeats received); after a loss, valid (debounced) again first
+            if self._hb_consumed:
+                self._hb_valid_ns = t_ns
             self._heartbeat(t_ns)
 
     def _heartbeat(self, t_ns: int) -> None:
@@ -281,6 +284,7 @@ class EmulatorNode:
         hb = self.parser.values("CTRL_HEARTBEAT")
         if hb is None:
             return
+        self._hb_valid_ns, self._hb_consumed = t_ns, True
         state = int(hb["State"])
         if state == SAFE and self.safe_since_step is None:
             self.safe_since_step = self.step_k
@@ -324,9 +328,11 @@ class EmulatorNode:
         received yet, lost, or failing its checks: the DBC counts a lost ESTOP as STOP);
         else ``HEARTBEAT_LOST`` when no valid ``CTRL_HEARTBEAT`` arrived within
         ``timeouts.heartbeat_timeout``; else ``NONE``. The heartbeat rule is a consumer
-        timeout (as CiA 301's heartbeat consumer): its age is that of the last frame that
-        passed the parser's checks, and a frame that fails them is one not received, where the
-        parser's validity would end at the first bad frame.
+        timeout (as CiA 301's heartbeat consumer): it starts once the heartbeat is valid (the
+        parser's debounce), then its age is that of the last frame that passed the parser's
+        checks, so a frame that fails them is one not received (the parser's validity would
+        end at the first bad frame, and its debounce hold the next good ones back); after a
+        loss the heartbeat must be valid again.
         """
         panel = self.panel
         panel.check(t_ns)
@@ -335,6 +341,7 @@ class EmulatorNode:
             return _ESTOP
         last = self._hb_valid_ns
         if last is None or t_ns - last > self.heartbeat_timeout_ns:
+            self._hb_consumed = False  # lost: it must be valid (debounced) again
             return _HEARTBEAT_LOST
         return _NO_STOP
 
