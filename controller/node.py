@@ -58,6 +58,7 @@ _ESTOP_OVERRIDES = frozenset((Fault.NONE, Fault.VALVE_FAULT, Fault.VALVE_TIMEOUT
 #: (it refuses a reset, naming the bus); before that it only holds the start-up.
 _ESTOP_LOST_COUNTS = frozenset((Mode.READY, Mode.RUNNING, Mode.FAULT))
 _OUTPUTS_ON = frozenset((Mode.READY, Mode.RUNNING))  # `outputs_enabled`
+_START_WAIT = "the operator's start (a CTRL_RESET press)"
 _OK = FrameResult.OK  # an enum member's attribute lookup costs more than a global's
 #: What a python-can bus raises when it cannot send or receive.
 BUS_ERRORS = (can.CanError, OSError)
@@ -267,6 +268,9 @@ class ControllerNode:
         self._t_disabled_ns = 0  # when the outputs were last disabled (from the start: 0)
         #: What WAIT_SENSORS last waited for (a sensor's reason, a valve's state), "" if none.
         self.waiting_for = ""
+        #: ``loop.start = "operator"``: READY only on the operator's press (`_operator_gate`).
+        self._operator_start = cfg.loop.start == "operator"
+        self._start_granted = self._start_noted = False
         self._runaway_noted = False  # a driver ENABLED against the disable commands, logged
         self._startup_deadline_ns = self._duration_ns + self._allowance_ns
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
@@ -635,6 +639,8 @@ class ControllerNode:
             )
             if detail or not ready:  # what it waits for, for a run that never starts
                 self.waiting_for = detail or self._not_ready(states)
+            if self._operator_start and not self._start_granted:
+                ready = self._operator_gate(t_ns, ready and sensors_valid, detail, states)
         key = (
             sensors_valid,
             valves_enabled,
@@ -648,6 +654,28 @@ class ControllerNode:
         if inputs is None:
             inputs = self._inputs_seen[key] = Inputs(*key)
         return inputs
+
+    def _operator_gate(
+        self, t_ns: int, all_valid: bool, detail: str, states: list[float | None]
+    ) -> bool:
+        """``loop.start = "operator"``: WAIT_SENSORS -> READY only on a reset press made
+        while every device is valid (a press before is refused, not kept); returns whether
+        READY may follow now."""
+        if all_valid and self.reset_requested:
+            self._start_granted = True
+            self.rec.event(t_ns, "INFO", "start", "started by the operator (CTRL_RESET press)")
+            return True
+        if self.reset_requested:
+            why = detail or self._not_ready(states) or "a sensor not valid"
+            self.rec.event(t_ns, "WARNING", "start", f"start refused: {why}")
+        if all_valid:
+            self.waiting_for = _START_WAIT
+            if not self._start_noted:
+                self._start_noted = True
+                self.rec.event(
+                    t_ns, "INFO", "start", f"every device valid: waiting for {_START_WAIT}"
+                )
+        return False
 
     def _not_ready(self, states: list[float | None]) -> str:
         """Why the valve side keeps WAIT_SENSORS: the first driver not DISABLED without a
@@ -737,6 +765,8 @@ class ControllerNode:
     def _on_transition(self, t_ns: int, mode: Mode, fault: Fault) -> None:
         if mode is Mode.READY:
             self._t_ready_ns = t_ns
+        if self.mode is Mode.WAIT_SENSORS:  # a start is for one run
+            self._start_granted = self._start_noted = False
         if outputs_enabled(self.mode) and not outputs_enabled(mode):
             self._t_disabled_ns = t_ns  # the disable commands start now
         if mode is Mode.RUNNING:  # the scenario (and its time tau) starts here, after a reset too
@@ -746,6 +776,7 @@ class ControllerNode:
             self.runs += 1
         elif self.mode is Mode.FAULT and mode is Mode.WAIT_SENSORS:  # reset: start over
             self._bus_error_noted = False
+            self._start_granted = True  # the reset press is the operator's start too
             # from tau = 0 once RUNNING again (not from the time the fault left it at, which
             # put a step of the whole reference into the law), with the run's time and its
             # start-up allowance counted from the reset

@@ -20,6 +20,9 @@ from hil.errors import ConfigError
 from hil.units import NONNEGATIVE, Check, load_dataclass, quantity
 
 TimingMode = Literal["realtime", "lockstep"]
+#: How a run starts: ``auto`` READY as soon as every device is valid; ``operator`` only on a
+#: press of the reset button (``CTRL_RESET``) then, at the rig.
+StartMode = Literal["auto", "operator"]
 ROLES: tuple[str, ...] = ("valves", "sensors")
 _ANY: Check = lambda x: True  # noqa: E731  (signed quantities)
 MAX_OVERRUN_WINDOW_S = 1e6
@@ -72,6 +75,7 @@ class LoopSection:
         plausible=("1 ms", "1 d"),
     )
     transport_delay: int = 1
+    start: StartMode = "auto"
 
     def validate(self) -> None:
         """The rate must give an integer number of microseconds per period."""

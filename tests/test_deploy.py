@@ -24,6 +24,7 @@ def test_there_are_example_configs() -> None:
 def test_every_deploy_config_loads(path: Path) -> None:
     cfg = load_node_config(path)
     assert cfg.loop.rate == 500.0 and cfg.loop.mode == "realtime"
+    assert cfg.loop.start == "operator"  # never RUNNING by itself (boot, restart, remote start)
     assert cfg.realtime.fifo_priority == 80 and cfg.realtime.cpu_affinity == (1,)
     assert cfg.realtime.lock_memory and cfg.realtime.freeze_gc
     assert cfg.log.dir == "/var/log/hil"

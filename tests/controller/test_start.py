@@ -1,0 +1,66 @@
+"""``loop.start = "operator"``: a run starts on a press of the reset button, not by itself.
+
+A controller started at boot, after a power restore or by a remote `systemctl start` went
+READY -> RUNNING as soon as every device was valid, moving the rig with no one at it.
+"""
+
+from __future__ import annotations
+
+from controller.states import Fault, Mode
+from hil.nodeconfig import with_changes
+from hil.runtime.recorder import MemoryRecorder
+from tests.controller import test_reset
+from tests.controller.test_node import CFG
+
+OPERATOR = with_changes(CFG, loop={"start": "operator"})
+
+
+def _run(panel: test_reset.Panel, steps: int, faults: list[str] | None = None):  # type: ignore[no-untyped-def]
+    rec = MemoryRecorder()
+    old = test_reset.CFG
+    test_reset.CFG = OPERATOR  # the pair of test_reset, with the operator's start
+    try:
+        mode, fault, modes, runs = test_reset._run(panel, steps, faults, rec=rec)
+    finally:
+        test_reset.CFG = old
+    said = [(round(e[0] / 1e9, 3), e[1], e[3]) for e in rec.events if e[2] == "start"]
+    return mode, fault, modes, runs, said
+
+
+def _every_100ms(values: test_reset.Panel) -> test_reset.Panel:
+    return lambda k: values(k) if k % 50 == 0 else None
+
+
+def test_nothing_starts_without_a_press() -> None:
+    mode, fault, modes, runs, said = _run(_every_100ms(lambda k: 0), 400)
+    assert (mode, fault, runs) == (Mode.WAIT_SENSORS, Fault.NONE, 0), modes
+    assert said == [
+        (0.022, "INFO", "every device valid: waiting for the operator's start (a CTRL_RESET press)")
+    ]
+
+
+def test_a_press_starts_the_run_and_only_that_run() -> None:
+    """Pressed at 0.6 s (the 0s before it: the released button) -> READY, RUNNING at once."""
+    mode, fault, modes, runs, said = _run(_every_100ms(lambda k: int(k == 300)), 600)
+    assert (mode, fault, runs) == (Mode.RUNNING, Fault.NONE, 1), modes
+    assert said[-1] == (0.6, "INFO", "started by the operator (CTRL_RESET press)")
+
+
+def test_a_press_before_every_device_is_valid_is_refused_not_kept() -> None:
+    """Released (0) for 3 frames, pressed at 6 ms and held: the press comes before the
+    devices are valid (22 ms); refused, and the held button never starts the run."""
+    mode, _, modes, runs, said = _run(lambda k: 0 if k < 3 else 1, 400)
+    assert (mode, runs) == (Mode.WAIT_SENSORS, 0), modes
+    assert said[0][:2] == (0.006, "WARNING") and said[0][2].startswith("start refused: "), said
+    assert said[1:] == [
+        (0.022, "INFO", "every device valid: waiting for the operator's start (a CTRL_RESET press)")
+    ]
+
+
+def test_after_a_reset_the_reset_press_is_the_start() -> None:
+    """E-stop at 0.8-0.9 s; the reset press at 1.2 s starts the run again (no second press)."""
+    press = {300, 600}
+    mode, fault, modes, runs, _ = _run(
+        _every_100ms(lambda k: int(k in press)), 900, ["estop@0.8-0.9"]
+    )
+    assert (mode, fault, runs) == (Mode.RUNNING, Fault.NONE, 2), modes
