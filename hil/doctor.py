@@ -508,6 +508,23 @@ def check_preemption(p: Preemption, release: str) -> CheckResult:
     )
 
 
+def check_start(cfg: NodeConfig) -> CheckResult:
+    """``loop.start``: on a real bus (not python-can's virtual one, not a vcan), ``auto``
+    warns: the controller would start the rig by itself once every device is valid."""
+    buses = (cfg.buses.valves, cfg.buses.sensors)
+    real = [b.name for b in buses if b.interface != "virtual" and not b.channel.startswith("vcan")]
+    if cfg.loop.start == "operator":
+        return CheckResult("start", "pass", "operator: RUNNING only on a reset press at the rig")
+    if not real:
+        return CheckResult("start", "pass", "auto (virtual buses)")
+    return CheckResult(
+        "start",
+        "warn",
+        f"auto on {', '.join(real)}: the controller starts the rig by itself once every device "
+        'is valid; set [loop] start = "operator"',
+    )
+
+
 def check_kernels() -> CheckResult:
     """The compiled kernels of the controller's cycle run (`hil.native`): the control law's
     and the codec's. A warning if either is pure Python.
@@ -566,6 +583,7 @@ def run_doctor(
             available[role] = True  # the open in check_devices is the check
     checks.extend(check_devices(cfg, dbs, n_legs, available, listen_s))
     checks.append(check_log(cfg, min_free_bytes))
+    checks.append(check_start(cfg))
     checks.append(check_kernels())
     if realtime:
         checks.extend(check_realtime(cfg))

@@ -29,7 +29,7 @@ from hil.doctor import (
     parse_ip_link,
     run_doctor,
 )
-from hil.nodeconfig import NodeConfig, load_node_config
+from hil.nodeconfig import NodeConfig, load_node_config, with_changes
 from hil.runtime.kernel import Preemption
 from hil.runtime.loop import close_all, run_realtime
 from hil.scenario import load_scenario
@@ -347,3 +347,14 @@ def test_check_preemption_warns_unless_a_fifo_loop_gets_its_cpu_promptly(
     assert row.status == status and row.name == "realtime: kernel"
     assert row.detail.startswith(f"preemption {model} (test), 6.1.0")
     assert ("boot with preempt=full or use a PREEMPT_RT kernel" in row.detail) == (status == "warn")
+
+
+def test_start_auto_on_a_real_bus_warns() -> None:
+    from hil.doctor import check_start
+
+    real = {"valves": BusConfig("socketcan", "can0"), "sensors": BusConfig("socketcan", "can1")}
+    auto = with_changes(NodeConfig(), buses=real)
+    row = check_start(auto)
+    assert row.status == "warn" and row.detail.startswith("auto on socketcan:can0, socketcan:can1")
+    assert check_start(with_changes(auto, loop={"start": "operator"})).status == "pass"
+    assert check_start(NodeConfig()).status == "pass"  # virtual buses: an emulator's
