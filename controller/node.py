@@ -202,6 +202,8 @@ class ControllerNode:
         #: valid values move it: a frame that fails its checks, the debounce after it or a
         #: silence (a panel's reboot) leave it as it was, and it starts held (no 0 seen yet).
         self._reset_held = dict.fromkeys(self.db, True)
+        self._zero_seen: set[str] = set()  # buses whose CTRL_RESET said 0 (valid) once
+        self._held_noted: set[str] = set()  # buses warned of a 1 with no 0 before
         sp = self.parser["sensors"]
         # the parser's receive state of each sensor message (the same objects all run long)
         self._sensor_states = [(n, sp.state(n)) for n in (*self.pos, *self.pres)]
@@ -272,6 +274,7 @@ class ControllerNode:
         self._operator_start = cfg.loop.start == "operator"
         self._start_granted = self._start_noted = False
         self._runaway_noted = False  # a driver ENABLED against the disable commands, logged
+        self._any_enabled = False  # a valid VALVE_STATUS_i says ENABLED (this cycle)
         self._startup_deadline_ns = self._duration_ns + self._allowance_ns
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
         self.reset_requested = False
@@ -373,8 +376,20 @@ class ControllerNode:
                 values = parser.values("CTRL_RESET")
                 if values is not None:  # valid (debounced): the button as it is now
                     held = bool(values.get("ResetRequest"))
-                    if held and not self._reset_held[bus]:  # 0 -> 1: pressed now, a request
+                    if not held:
+                        self._zero_seen.add(bus)
+                    elif not self._reset_held[bus]:  # 0 -> 1: pressed now, a request
                         self.reset_requested = True
+                    elif bus not in self._zero_seen and bus not in self._held_noted:
+                        self._held_noted.add(bus)  # say once why a press does nothing
+                        self.rec.event(
+                            t_ns,
+                            "WARNING",
+                            "reset",
+                            f"{bus} CTRL_RESET: ResetRequest 1 with no 0 seen before: a held "
+                            "button, or a panel that sends only while pressed; a press is a "
+                            "valid 0, then a 1",
+                        )
                     self._reset_held[bus] = held
         else:
             name = self.names_by_id[bus].get(msg.arbitration_id, "?")
@@ -385,8 +400,12 @@ class ControllerNode:
             )
 
     def finished(self) -> bool:
-        """Done a few cycles after the end of the scenario (SAFE, or FAULT if it latched)."""
-        return self.safe_cycles >= SAFE_CYCLES_BEFORE_EXIT
+        """Done a few cycles after the end of the scenario (SAFE, or FAULT if it latched), and
+        not while a driver still reports ENABLED: it gets until `timeouts.enable_timeout`
+        to follow the disable commands, then the runaway rule latches VALVE_FAULT."""
+        return self.safe_cycles >= SAFE_CYCLES_BEFORE_EXIT and (
+            not self._any_enabled or self.fault is Fault.VALVE_FAULT
+        )
 
     def on_bus_error(self, bus: str, what: str, err: BaseException, t_ns: int) -> None:
         """A bus that fails to ``send`` or ``recv`` (python-can's `CanOperationError`, an
@@ -579,6 +598,11 @@ class ControllerNode:
             elif VALVE_FAULT_STATE in states or VALVE_SAFE_STATE in states:
                 i = next(i for i, v in enumerate(states) if v in _VALVE_STOPPED)
                 fault, detail = Fault.VALVE_FAULT, self._valve_detail(i)
+            elif ENABLED in states:  # not (yet) following the disable commands
+                i = states.index(ENABLED)
+                since_ms = (t_ns - self._t_disabled_ns) / 1e6
+                fault = Fault.VALVE_FAULT
+                detail = f"{self._valve_detail(i)}: {since_ms:.0f} ms after the disable commands"
             else:  # a DISABLED driver with a fault code: something keeps it from enabling
                 codes = [v["FaultCode"] for n in self.status if (v := values(n)) is not None]
                 if any(codes):
@@ -614,7 +638,8 @@ class ControllerNode:
                 fault = Fault.ESTOP
                 detail = f"ESTOP frame lost on the {bus} bus ({_reason(parser, 'ESTOP')})"
         runaway = False
-        if self.mode not in _OUTPUTS_ON and ENABLED in states and not self.listen_only:
+        self._any_enabled = ENABLED in states and not self.listen_only
+        if self.mode not in _OUTPUTS_ON and self._any_enabled:
             # the disable commands go out every cycle here: a driver that still says ENABLED
             # after the time it has to follow Enable ignores them, in any state a fault
             since_ns = t_ns - self._t_disabled_ns
@@ -670,6 +695,11 @@ class ControllerNode:
             self.rec.event(t_ns, "WARNING", "start", f"start refused: {why}")
         if all_valid:
             self.waiting_for = _START_WAIT
+            # no deadline while it waits for the press with every device valid (the
+            # scenario's time and the start-up allowance count from the last such cycle)
+            self._startup_deadline_ns = max(
+                self._startup_deadline_ns, t_ns + self._duration_ns + self._allowance_ns
+            )
             if not self._start_noted:
                 self._start_noted = True
                 self.rec.event(
@@ -770,6 +800,7 @@ class ControllerNode:
         if outputs_enabled(self.mode) and not outputs_enabled(mode):
             self._t_disabled_ns = t_ns  # the disable commands start now
         if mode is Mode.RUNNING:  # the scenario (and its time tau) starts here, after a reset too
+            self.waiting_for = ""
             self._rows = law.initial_rows(self.n, self.params)
             self._law_k = 0
             self.t_run_ns = t_ns

@@ -11,7 +11,8 @@ Every fault has the same reaction: spool setpoint 0 and valves disabled (``Enabl
 ``CTRL_RESET`` press (a valid ``ResetRequest = 0``, then a valid 1) arrives with the cause
 gone (`controller.states.transition`; ``hil reset`` presses it; the measurement limits here
 are checked on the press too). Faults only latch in READY and
-RUNNING (the E-stop in any state); in the other states the valves are disabled anyway.
+RUNNING (the E-stop and a valve driver that ignores the disable commands in any state); in
+the other states the valves are disabled anyway.
 
 ======================  ====  ====================================================  =========
 Fault                   code  condition                                             where

@@ -36,7 +36,7 @@ from hil.runtime.ratekeeper import Ratekeeper
 from hil.runtime.realtime import RealtimeSettings, apply_realtime
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.runtime.stats import TimingStats
-from hil.scenario import Scenario, load_scenario
+from hil.scenario import BUILTIN, Scenario, load_scenario
 from plant_emulator.faults import FaultPlan
 from plant_emulator.node import EmulatorNode
 
@@ -188,7 +188,7 @@ def open_log(
     if rig_path:
         writer.add_attachment(f"override-{Path(rig_path).name}", Path(rig_path), "application/toml")
     scenario = Path(cfg.scenario.name)
-    if scenario.suffix == ".toml":
+    if cfg.scenario.name not in BUILTIN:  # a scenario file, whatever its suffix
         writer.add_attachment(f"scenario-{scenario.name}", scenario, "application/toml")
     return writer
 

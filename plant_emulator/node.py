@@ -336,14 +336,14 @@ class EmulatorNode:
         """
         panel = self.panel
         panel.check(t_ns)
+        last = self._hb_valid_ns
+        hb_lost = last is None or t_ns - last > self.heartbeat_timeout_ns
+        if hb_lost:  # (also while the E-stop is the cause: its release must not revive it)
+            self._hb_consumed = False  # lost: it must be valid (debounced) again
         estop = panel.values("ESTOP")
         if estop is None or estop["StopRequest"]:
             return _ESTOP
-        last = self._hb_valid_ns
-        if last is None or t_ns - last > self.heartbeat_timeout_ns:
-            self._hb_consumed = False  # lost: it must be valid (debounced) again
-            return _HEARTBEAT_LOST
-        return _NO_STOP
+        return _HEARTBEAT_LOST if hb_lost else _NO_STOP
 
     def _drive(self, t_ns: int) -> list[float]:
         """Step the valve drivers to ``t_ns`` with the pending commands; their spool targets."""

@@ -80,6 +80,8 @@ def _cannot_write(flag: str, path: Path, err: OSError) -> LogFileError:
 
 def _probe_file(p: Path, flag: str) -> None:
     """Open ``p`` for appending (nothing is written), removing it again if it was new."""
+    if p.is_symlink():
+        return  # opening one creates its target, and removing it would remove the link
     existed = p.exists()
     if existed and not p.is_file():
         return  # /dev/stdout, a FIFO (opening one would block or end its reader's input)

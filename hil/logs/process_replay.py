@@ -145,12 +145,15 @@ def recorded_config(log: LogFile) -> tuple[NodeConfig, RigParams]:
 
 def recorded_scenario(log: LogFile, name: str) -> str | None:
     """The scenario file a controller log was made with, as the node attached it
-    (``scenario-<file name>``, `hil.session.open_log`); None for a built-in scenario.
+    (``scenario-<file name>``, `hil.session.open_log`, whatever its suffix); None for a
+    built-in scenario.
 
     The replay uses this copy, not the file at the recorded path: that may have changed
     since (a false verdict on the controller) or not be there (another folder, machine).
     """
-    if not name.endswith(".toml"):
+    from hil.scenario import BUILTIN
+
+    if name in BUILTIN:
         return None
     wanted = f"scenario-{Path(name).name}"
     for att_name, _media, data in log.attachments():

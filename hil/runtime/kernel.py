@@ -23,6 +23,7 @@ import contextlib
 import gzip
 import os
 import re
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -92,10 +93,10 @@ def preemption_model(
         config is not None and "CONFIG_PREEMPT_DYNAMIC=y" in config
     )
     if dynamic:
-        chosen = re.search(r"(?:^|\s)preempt=(\w+)", cmdline)
-        if chosen is not None and chosen.group(1) in _DYNAMIC:
+        chosen = re.findall(r"(?:^|\s)preempt=(\w+)", cmdline)  # the kernel: the last wins
+        if chosen and chosen[-1] in _DYNAMIC:
             return Preemption(
-                chosen.group(1), f"PREEMPT_DYNAMIC, boot command line preempt={chosen.group(1)}"
+                chosen[-1], f"PREEMPT_DYNAMIC, boot command line preempt={chosen[-1]}"
             )
     if config is not None:
         lines = set(config.splitlines())
@@ -115,7 +116,7 @@ def _read(path: str | Path) -> str | None:
 
 
 def _config(release: str) -> str | None:
-    with contextlib.suppress(OSError, EOFError, UnicodeDecodeError):
+    with contextlib.suppress(OSError, EOFError, UnicodeDecodeError, zlib.error):
         return gzip.decompress(Path("/proc/config.gz").read_bytes()).decode()
     return _read(f"/boot/config-{release}")
 

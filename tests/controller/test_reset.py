@@ -197,12 +197,58 @@ def test_a_driver_still_enabled_after_the_run_latches_valve_fault(
     emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse([]))
     ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
     try:
-        for k in range(400):
+        k = 0
+        while not ctl.finished() and k < 1000:  # as the loops run it: the node's own end
             _step(k, emu, ctl)
+            k += 1
     finally:
         close_all([*emu.buses.values(), *ctl.buses.values()])
     modes = [(round(t, 3), m, f) for t, m, f in ctl.transitions]
+    # it ended 5 cycles after SAFE, before the rule could act (the test stepped on past it)
     assert [m for _, m, _ in modes] == ["WAIT_SENSORS", "READY", "RUNNING", "SAFE", "FAULT"], modes
     t_safe, t_fault = modes[3][0], modes[4][0]
     assert modes[4][2] == "VALVE_FAULT" and 0.2 < t_fault - t_safe < 0.21, modes
     assert ctl.fault_detail.startswith("VALVE_STATUS_1: ENABLED (NONE): still ENABLED")
+
+
+def test_a_reset_is_refused_while_a_driver_still_says_enabled(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The deaf driver, a CRC fault at 0.5 s and a press at 0.6 s, before `enable_timeout`:
+    the reset was accepted (the cause wiped from the latch), WAIT_SENSORS then faulted
+    VALVE_FAULT. Refused, naming the driver; the first cause stays latched."""
+    _deaf_driver(monkeypatch)
+    rec = MemoryRecorder()
+    mode, fault, modes, _ = _run(
+        _every_100ms(lambda k: int(k == 300)), 400, ["crc:POS_2@0.5-0.51"], rec=rec
+    )
+    assert (mode, fault) == (Mode.FAULT, Fault.SENSOR_INVALID), modes
+    assert modes.count("WAIT_SENSORS") == 1, modes
+    refused = [e[3] for e in rec.events if e[2] == "reset"]
+    assert refused == [
+        "reset refused: VALVE_STATUS_1: ENABLED (NONE): 100 ms after the disable commands"
+    ], refused
+
+
+def test_a_panel_that_sends_only_while_pressed_is_named() -> None:
+    """1s only (no 0 between presses, as `hil reset` sent before): never a request, and it
+    said nothing; now one WARNING says why."""
+    rec = MemoryRecorder()
+    mode, fault, _, _ = _run(
+        lambda k: 1 if 400 <= k < 600 and k % 50 == 0 else None, 700, ["estop@0.5-0.7"], rec=rec
+    )
+    assert (mode, fault) == (Mode.FAULT, Fault.ESTOP)
+    said = [e[3] for e in rec.events if e[2] == "reset"]
+    assert said == [
+        "valves CTRL_RESET: ResetRequest 1 with no 0 seen before: a held button, or a panel "
+        "that sends only while pressed; a press is a valid 0, then a 1"
+    ], said
+
+
+def test_the_reset_clause_needs_every_sensor_valid() -> None:
+    from controller.states import Inputs, transition
+
+    pressed = Inputs(sensors_valid=False, valves_enabled=False, reset=True)
+    assert transition(Mode.FAULT, Fault.ESTOP, pressed) == (Mode.FAULT, Fault.ESTOP)
+    valid = Inputs(sensors_valid=True, valves_enabled=False, reset=True)
+    assert transition(Mode.FAULT, Fault.ESTOP, valid) == (Mode.WAIT_SENSORS, Fault.NONE)

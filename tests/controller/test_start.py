@@ -6,6 +6,8 @@ READY -> RUNNING as soon as every device was valid, moving the rig with no one a
 
 from __future__ import annotations
 
+import pytest
+
 from controller.states import Fault, Mode
 from hil.nodeconfig import with_changes
 from hil.runtime.recorder import MemoryRecorder
@@ -64,3 +66,14 @@ def test_after_a_reset_the_reset_press_is_the_start() -> None:
         _every_100ms(lambda k: int(k in press)), 900, ["estop@0.8-0.9"]
     )
     assert (mode, fault, runs) == (Mode.RUNNING, Fault.NONE, 2), modes
+
+
+def test_waiting_for_the_press_has_no_deadline(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The node ended `duration + 10 s` after its own start however long the operator took:
+    with a 1 s scenario, a press at 12 s found it gone ("never RUNNING"). While every device
+    is valid it waits; the press (here at 1.5 s of a 0.2 s allowance) starts the run."""
+    monkeypatch.setattr("controller.node.STARTUP_ALLOWANCE_S", 0.2)
+    old = test_reset.load_scenario
+    monkeypatch.setattr(test_reset, "load_scenario", lambda name, n, duration: old(name, n, 0.1))
+    mode, _, modes, runs, said = _run(_every_100ms(lambda k: int(k == 750)), 800)
+    assert runs == 1 and "RUNNING" in modes and mode is Mode.RUNNING, (modes, said)

@@ -201,3 +201,14 @@ def test_writable_dir_keeps_the_folder_and_names_a_file_in_the_way(tmp_path: Pat
             writable_dir(p, "--out")
     with pytest.raises(LogFileError, match=r"^--out: cannot write /proc/hil-test-unwritable/z"):
         writable_dir(UNWRITABLE / "z", "--out")
+
+
+def test_the_write_check_keeps_a_dangling_symlink(tmp_path: Path) -> None:
+    """A link to a file not there yet: the check opened (created) its target and then
+    removed the link, so the export replaced the link with a plain file."""
+    target = tmp_path / "target" / "out.asc"
+    target.parent.mkdir()
+    link = tmp_path / "link.asc"
+    link.symlink_to(target)
+    check_output_file(link, "--asc")
+    assert link.is_symlink() and not target.exists()

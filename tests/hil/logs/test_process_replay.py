@@ -211,3 +211,19 @@ def test_a_scenario_file_not_attached_is_a_one_line_error(tmp_path: Path) -> Non
         process_replay.recorded_scenario(log, "a/small.toml")
     with open_log(path) as log:
         assert process_replay.recorded_scenario(log, "paper") is None
+
+
+def test_a_scenario_file_of_any_suffix_is_attached_and_replayed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`roll.TOML` loads, but only `.toml` was attached: the replay read the file again."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "small.TOML").write_text(
+        '[default]\nreference = { amplitude = "0.05 m", frequency = "0.1 Hz" }\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", "--scenario", "small.TOML", "--duration", "0.3", "--out", str(out)]) == 0
+    (tmp_path / "small.TOML").unlink()
+    with open_log(out / "controller.mcap") as log:
+        assert any(name == "scenario-small.TOML" for name, _, _ in log.attachments())
+        assert check_controller(log).ok

@@ -42,6 +42,7 @@ def _model(**kw: str | None) -> Preemption:
         ({"cmdline": "preempt=voluntary quiet"}, "voluntary", "preempt=voluntary"),
         ({"cmdline": CMDLINE + " preempt=bogus"}, "none", "build default"),  # the kernel ignores it
         ({"cmdline": CMDLINE + " nopreempt=full"}, "none", "build default"),
+        ({"cmdline": "preempt=none quiet preempt=full"}, "full", "preempt=full"),  # the last
         # debugfs names the active one, whatever the command line said
         ({"debugfs": "none voluntary (full) lazy\n", "cmdline": "preempt=none"}, "full", "debugfs"),
         ({"debugfs": "(none) voluntary full\n"}, "none", "debugfs"),
