@@ -275,6 +275,8 @@ class ControllerNode:
         self._start_granted = self._start_noted = False
         self._runaway_noted = False  # a driver ENABLED against the disable commands, logged
         self._any_enabled = False  # a valid VALVE_STATUS_i says ENABLED (this cycle)
+        #: The first driver found ignoring the disable commands (`Inputs.runaway`), or "".
+        self.runaway_detail = ""
         self._startup_deadline_ns = self._duration_ns + self._allowance_ns
         self._ell = int(params.gains.A_d.shape[0])  # width of z_c in a state row
         self.reset_requested = False
@@ -404,7 +406,7 @@ class ControllerNode:
         not while a driver still reports ENABLED: it gets until `timeouts.enable_timeout`
         to follow the disable commands, then the runaway rule latches VALVE_FAULT."""
         return self.safe_cycles >= SAFE_CYCLES_BEFORE_EXIT and (
-            not self._any_enabled or self.fault is Fault.VALVE_FAULT
+            not self._any_enabled or self._runaway_noted
         )
 
     def on_bus_error(self, bus: str, what: str, err: BaseException, t_ns: int) -> None:
@@ -491,6 +493,8 @@ class ControllerNode:
                 self.rec.event(t_ns, "WARNING", "reset", f"reset refused: {why}")
             if inputs.runaway and not self._runaway_noted:  # (elsewhere: FAULT names it)
                 self.rec.event(t_ns, "ERROR", "valve", self._detail_now)
+        if inputs.runaway and not self._runaway_noted:
+            self.runaway_detail = self._detail_now  # for the summary, whatever is latched
         self._runaway_noted = inputs.runaway
         mode_changed = mode is not self.mode
         if mode_changed:
@@ -664,7 +668,7 @@ class ControllerNode:
             )
             if detail or not ready:  # what it waits for, for a run that never starts
                 self.waiting_for = detail or self._not_ready(states)
-            if self._operator_start and not self._start_granted:
+            if self._operator_start and not self.listen_only:
                 ready = self._operator_gate(t_ns, ready and sensors_valid, detail, states)
         key = (
             sensors_valid,
@@ -684,8 +688,22 @@ class ControllerNode:
         self, t_ns: int, all_valid: bool, detail: str, states: list[float | None]
     ) -> bool:
         """``loop.start = "operator"``: WAIT_SENSORS -> READY only on a reset press made
-        while every device is valid (a press before is refused, not kept); returns whether
-        READY may follow now."""
+        while every device is valid and every measurement within `[limits]` (a press before
+        is refused, not kept; the grant of a reset press is withdrawn if a device fails
+        before READY); returns whether READY may follow now."""
+        if all_valid:  # the measurement limits, as READY's first cycle checks them
+            zeros = [0.0] * self.n
+            meas = (self._y, self._ydot, self._p1, self._p2)
+            verdict = safety.check(self.cfg.limits, meas, zeros, zeros, 0, t_ns)
+            if verdict.fault is not Fault.NONE:
+                all_valid, detail = False, verdict.detail
+        if self._start_granted:  # by the reset press
+            if all_valid:
+                return True
+            self._start_granted = False
+            why = detail or self._not_ready(states) or "a sensor not valid"
+            self.rec.event(t_ns, "WARNING", "start", f"start withdrawn: {why}; press again")
+            return False
         if all_valid and self.reset_requested:
             self._start_granted = True
             self.rec.event(t_ns, "INFO", "start", "started by the operator (CTRL_RESET press)")
@@ -808,6 +826,7 @@ class ControllerNode:
         elif self.mode is Mode.FAULT and mode is Mode.WAIT_SENSORS:  # reset: start over
             self._bus_error_noted = False
             self._start_granted = True  # the reset press is the operator's start too
+            self.fault_detail = ""  # the fault is left: a later summary must not show it
             # from tau = 0 once RUNNING again (not from the time the fault left it at, which
             # put a step of the whole reference into the law), with the run's time and its
             # start-up allowance counted from the reset
@@ -943,6 +962,7 @@ class ControllerNode:
             "mode": self.mode.name,
             "fault": self.fault.name,
             "fault_detail": self.fault_detail,
+            "valve_runaway": self.runaway_detail,
             "started": self.runs > 0,  # RUNNING was reached at least once
             "waiting_for": self.waiting_for,
             "law_calls": self.law_calls,

@@ -288,7 +288,8 @@ class EmulatorNode:
         state = int(hb["State"])
         if state == SAFE and self.safe_since_step is None:
             self.safe_since_step = self.step_k
-        if state == WAIT_SENSORS and self._hb_state == FAULT:  # a reset: the run starts over
+        if state == WAIT_SENSORS:  # a reset, or a controller waiting for its start: the
+            # run (and its start-up allowance) counts from the controller's start, whenever
             self.end_step = max(self.end_step, self.step_k + self.n_steps + self.allowance_steps)
         if state == RUNNING and self._hb_state != RUNNING:
             # the controller's scenario time zero: the cycle that sent this heartbeat (after

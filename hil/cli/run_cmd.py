@@ -118,6 +118,11 @@ def _run(args: argparse.Namespace) -> int:
     cfg = node_config(args)
     out = out_dir(cfg)
     embedded = cfg.buses.valves.interface == "virtual"
+    if embedded and cfg.loop.start == "operator":
+        raise ConfigError(
+            'loop.start = "operator": nothing can press the reset button on an in-process '
+            'bus; run on vcan (and press with `hil reset`) or set start = "auto"'
+        )
     faults = FaultPlan.parse(args.fault)  # bad specs fail here, before anything starts
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise ConfigError(f"--timeout: must be a finite time > 0 s, got {args.timeout:g}")
@@ -237,9 +242,21 @@ def _simulated(s: dict[str, Any], ctl: dict[str, Any]) -> str:
     """``40 s simulated``: the scenario's time, or, for a run stopped before its end (a signal,
     ``--timeout``, a node that died), how far the controller's loop got of it."""
     steps = ctl.get("loop", {}).get("steps")
-    if isinstance(steps, int) and steps / s["rate_hz"] < s["duration_s"]:
-        return f"{steps / s['rate_hz']:.1f} of {s['duration_s']:g} s simulated"
+    if isinstance(steps, int):
+        ran_s = steps / s["rate_hz"]
+        if ran_s < s["duration_s"]:
+            return f"{ran_s:.1f} of {s['duration_s']:g} s simulated"
+        if ran_s > s["duration_s"] + 1.0:  # a reset started the scenario over, a late start
+            return f"{ran_s:.1f} s simulated ({s['duration_s']:g} s scenario)"
     return f"{s['duration_s']:g} s simulated"
+
+
+def _never_started(ctl: dict[str, Any]) -> str:
+    """Why a run never reached RUNNING, from the controller's ``waiting_for``."""
+    why = str(ctl.get("waiting_for") or "")
+    if why.startswith("the operator's start"):
+        return f"every device was ready; it waited for {why}"
+    return "the sensors or valves never got ready" + (f" (last: {why})" if why else "")
 
 
 def render(s: dict[str, Any], out: Path) -> str:
@@ -251,13 +268,10 @@ def render(s: dict[str, Any], out: Path) -> str:
         f"{s['rate_hz']:g} Hz, {_simulated(s, ctl)} in {s['wall_s']:.1f} s wall)",
         f"controller: final state {ctl.get('mode', '?')}, fault {ctl.get('fault', '?')}"
         + (f" ({ctl['fault_detail']})" if ctl.get("fault_detail") else "")
-        + (
-            ""
-            if ctl.get("started", True)
-            else " - never RUNNING: the sensors or valves never got ready"
-            + (f" (last: {ctl['waiting_for']})" if ctl.get("waiting_for") else "")
-        ),
+        + ("" if ctl.get("started", True) else " - never RUNNING: " + _never_started(ctl)),
     ]
+    if ctl.get("valve_runaway"):  # whatever fault is latched: a driver ignoring the disables
+        lines.append(f"valve runaway: {ctl['valve_runaway']}")
     tr = ctl.get("tracking", {})
     windows = tr.get("max_abs_error_per_window_m", {})
     if tr.get("max_abs_error_m") and windows:  # no window: no sample (never RUNNING)

@@ -252,3 +252,54 @@ def test_the_reset_clause_needs_every_sensor_valid() -> None:
     assert transition(Mode.FAULT, Fault.ESTOP, pressed) == (Mode.FAULT, Fault.ESTOP)
     valid = Inputs(sensors_valid=True, valves_enabled=False, reset=True)
     assert transition(Mode.FAULT, Fault.ESTOP, valid) == (Mode.WAIT_SENSORS, Fault.NONE)
+
+
+def test_a_node_with_a_fault_latched_ends_once_the_runaway_is_named(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A CRC fault latched at 0.2 s of a 0.5 s run, driver 1 deaf to the disables: the node
+    never ended (it waited for a VALVE_FAULT that FAULT's first cause kept out). It ends
+    once the runaway rule acted, and its summary names the driver."""
+    _deaf_driver(monkeypatch)
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 0.5)
+    emu = EmulatorNode(
+        RIG,
+        CFG,
+        scenario,
+        memory_buses(net, "emulator"),
+        None,
+        FaultPlan.parse(["crc:POS_2@0.2-0.21"]),
+    )
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
+    try:
+        k = 0
+        while not ctl.finished() and k < 6000:
+            _step(k, emu, ctl)
+            k += 1
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    assert ctl.finished() and (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.SENSOR_INVALID)
+    summary = ctl.summary()
+    assert summary["valve_runaway"].startswith("VALVE_STATUS_1: ENABLED (NONE): still ENABLED")
+
+
+def test_a_summary_after_a_reset_shows_no_old_fault() -> None:
+    """E-stop, reset, the run to its end: `final state SAFE, fault NONE (E-stop requested)`."""
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 0.4)
+    emu = EmulatorNode(
+        RIG, CFG, scenario, memory_buses(net, "emulator"), None, FaultPlan.parse(["estop@0.1-0.2"])
+    )
+    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
+    tx, packer = net.bus("valves"), Packer(ctl.db["valves"])
+    try:
+        k = 0
+        while not ctl.finished() and k < 2000:
+            if k % 25 == 0:  # the panel, every 50 ms: pressed at 0.3 s
+                tx.send(packer.pack("CTRL_RESET", {"ResetRequest": int(k == 150)}, k * PERIOD))
+            _step(k, emu, ctl)
+            k += 1
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values(), tx])
+    assert (ctl.mode, ctl.runs) == (Mode.SAFE, 2) and ctl.summary()["fault_detail"] == ""

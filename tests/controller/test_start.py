@@ -77,3 +77,55 @@ def test_waiting_for_the_press_has_no_deadline(monkeypatch: pytest.MonkeyPatch) 
     monkeypatch.setattr(test_reset, "load_scenario", lambda name, n, duration: old(name, n, 0.1))
     mode, _, modes, runs, said = _run(_every_100ms(lambda k: int(k == 750)), 800)
     assert runs == 1 and "RUNNING" in modes and mode is Mode.RUNNING, (modes, said)
+
+
+def test_a_reset_press_grant_is_withdrawn_if_a_device_fails_before_ready() -> None:
+    """The reset press at 1.0 s counted as the start; POS_1 then failed (CRC, 1.002-3.0 s)
+    and the rig enabled at 3.0 s, 2 s after the only press. Now withdrawn, and said."""
+    mode, _, modes, runs, said = _run(
+        _every_100ms(lambda k: int(k in (150, 500))), 1700, ["estop@0.5-0.7", "crc:POS_1@1.002-3.0"]
+    )
+    assert runs == 1 and modes.count("READY") == 1, modes  # only the first run
+    assert mode is Mode.WAIT_SENSORS
+    assert any(
+        level == "WARNING" and text.startswith("start withdrawn: POS_1: ")
+        for _, level, text in said
+    ), said
+
+
+def test_the_start_press_is_refused_while_a_measurement_is_over_its_limit() -> None:
+    """A pressure over its limit from 0.12 s: 'every device valid' was said and the press
+    at 1.0 s went READY -> FAULT in one cycle; now refused, naming the reading."""
+    mode, _, modes, runs, said = _run(
+        _every_100ms(lambda k: int(k == 500)), 600, ["drift:PRES_2.P1=1e9@0.1"]
+    )
+    assert (mode, runs) == (Mode.WAIT_SENSORS, 0) and "READY" not in modes, modes
+    refused = [text for _, level, text in said if level == "WARNING"]
+    assert len(refused) == 1 and refused[0].startswith("start refused: leg 2: p1 "), said
+
+
+def test_the_emulator_waits_as_long_as_the_controller(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The emulator kept its own deadline (duration + allowance): a late press found it gone.
+    While the controller's heartbeat says WAIT_SENSORS, it waits too."""
+    from controller.node import ControllerNode
+    from hil.can.membus import MemoryNetwork
+    from hil.runtime.loop import close_all
+    from hil.scenario import load_scenario
+    from hil.session import design, memory_buses
+    from plant_emulator.node import EmulatorNode
+    from tests.controller.test_node import RIG, _step
+
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 0.1)
+    emu = EmulatorNode(RIG, OPERATOR, scenario, memory_buses(net, "emulator"))
+    emu.allowance_steps = 50  # its deadline at 0.3 s (the controller waits for the press)
+    emu.end_step = emu.n_steps + emu.allowance_steps
+    ctl = ControllerNode(
+        RIG, OPERATOR, scenario, memory_buses(net, "controller"), design(OPERATOR, RIG)
+    )
+    try:
+        for k in range(500):
+            _step(k, emu, ctl)
+        assert not emu.finished() and ctl.mode is Mode.WAIT_SENSORS
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])

@@ -353,3 +353,14 @@ def test_a_run_stopped_early_says_how_far_it_got(tmp_path: Path) -> None:
     assert "500 Hz, 5.5 of 20 s simulated in 1.0 s wall" in render(summary, tmp_path)
     loop["steps"] = 10_012  # the whole scenario and its start
     assert "500 Hz, 20 s simulated in 1.0 s wall" in render(summary, tmp_path)
+
+
+def test_an_operator_start_on_an_in_process_bus_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Nothing can press there: the run spun until --timeout, saying 'never got ready'."""
+    cfg = tmp_path / "op.toml"
+    cfg.write_text('[loop]\nstart = "operator"\nmode = "lockstep"\n')
+    assert main(["run", "--config", str(cfg), "--bus", "virtual", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith('error: loop.start = "operator": nothing can press'), err
