@@ -25,29 +25,22 @@ from hil.session import design, memory_buses
 from plant_emulator.faults import FaultPlan
 from plant_emulator.node import EmulatorNode
 from tests.controller.test_node import CFG, PERIOD, RIG, _step
+from tests.wrapped_bus import WrappedBus
 
 #: The panel: the ResetRequest to send before step k, or None for no frame.
 Panel = Callable[[int], int | None]
 
 
-class _DropOnSensors(can.BusABC):
+class _DropOnSensors(WrappedBus):
     """The emulator's sensors bus with its ESTOP frames dropped while ``dropping`` is set."""
 
     def __init__(self, inner: can.BusABC) -> None:
-        self.inner, self.dropping = inner, False
-        self.channel_info = "drop-estop"
-        super().__init__(channel="drop-estop")
+        super().__init__(inner, "drop-estop")
+        self.dropping = False
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if not (self.dropping and msg.arbitration_id == 0x010):
             self.inner.send(msg, timeout)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        return self.inner.recv(timeout), False
-
-    def shutdown(self) -> None:
-        super().shutdown()
-        self.inner.shutdown()
 
 
 def _run(

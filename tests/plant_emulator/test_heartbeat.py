@@ -12,15 +12,15 @@ from hil.scenario import load_scenario
 from hil.session import design, memory_buses
 from plant_emulator.node import EmulatorNode
 from tests.controller.test_node import CFG, RIG, _step
+from tests.wrapped_bus import WrappedBus
 
 
-class _CorruptHeartbeats(can.BusABC):
+class _CorruptHeartbeats(WrappedBus):
     """The controller's valves bus, with the heartbeats numbered in ``which`` corrupted."""
 
     def __init__(self, inner: can.BusABC, which: set[int]) -> None:
-        self.inner, self.which, self.n = inner, which, 0
-        self.channel_info = "corrupt-hb"
-        super().__init__(channel="corrupt-hb")
+        super().__init__(inner, "corrupt-hb")
+        self.which, self.n = which, 0
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if msg.arbitration_id == 0x080:
@@ -29,13 +29,6 @@ class _CorruptHeartbeats(can.BusABC):
                 data = bytes([msg.data[0] ^ 1]) + bytes(msg.data[1:])  # the CRC byte
                 msg = can.Message(arbitration_id=0x080, data=data, is_extended_id=False)
         self.inner.send(msg, timeout)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        return self.inner.recv(timeout), False
-
-    def shutdown(self) -> None:
-        super().shutdown()
-        self.inner.shutdown()
 
 
 @pytest.mark.parametrize(("corrupted", "stops"), [(3, 0), (4, 0), (5, RIG.n_legs)])
