@@ -15,7 +15,8 @@ fail; the systemd unit runs it as ``ExecStartPre`` (docs/deploy.md). The checks:
    invalid with the reason; a pressed E-stop and another controller on the bus fail too;
 5. the log folder is writable with at least ``min_free_bytes`` free;
 6. the control law's kernel runs compiled (`hil.native`; a warning otherwise);
-7. the real-time settings apply (in a child process, so the doctor itself is not changed).
+7. the real-time settings apply (in a child process, so the doctor itself is not changed), the
+   kernel's preemption model, and whether the loop's CPUs are isolated.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from hil.can.parser import FrameResult, MessageState, Parser
 from hil.config import load_rig
 from hil.errors import HilError
 from hil.nodeconfig import ROLES, NodeConfig, load_node_config
+from hil.runtime.isolation import CpuSharing, cpu_sharing
 from hil.runtime.kernel import Preemption, read_preemption
 from hil.runtime.loop import close_all
 
@@ -492,7 +494,39 @@ def check_realtime(cfg: NodeConfig) -> list[CheckResult]:
         out.append(CheckResult("realtime", "pass", "nothing requested"))
     if r.fifo_priority:
         out.append(check_preemption(read_preemption(), os.uname().release))
+    if r.fifo_priority or r.cpu_affinity:
+        out.extend(check_isolation(r.cpu_affinity, [cpu_sharing(c) for c in r.cpu_affinity]))
     return out
+
+
+def check_isolation(cpus: tuple[int, ...], sharing: list[CpuSharing]) -> list[CheckResult]:
+    """The loop's CPUs (``[realtime] cpu_affinity``, `hil.runtime.isolation`): pass for an
+    isolated CPU, warn for one that other threads or interrupts share, and warn when the loop
+    is not pinned at all. (The doctor itself is not among the sharers: it never runs the loop
+    and the node it checks runs after it.)"""
+    if not cpus:
+        return [
+            CheckResult(
+                "realtime: CPU",
+                "warn",
+                "no cpu_affinity: the loop shares every CPU with the rest of the system; pin it "
+                "to an isolated CPU (docs/deploy.md, An isolated CPU)",
+            )
+        ]
+    rows = []
+    for s in sharing:
+        if s.isolated:
+            rows.append(CheckResult(f"realtime: CPU {s.cpu}", "pass", s.describe()))
+            continue
+        rows.append(
+            CheckResult(
+                f"realtime: CPU {s.cpu}",
+                "warn",
+                f"{s.describe()}: isolate it (tuna --cpus={s.cpu} --isolate, or boot with "
+                f"isolcpus={s.cpu}; docs/deploy.md, An isolated CPU)",
+            )
+        )
+    return rows
 
 
 def check_preemption(p: Preemption, release: str) -> CheckResult:
@@ -593,8 +627,10 @@ def run_doctor(
 __all__ = [
     "CheckResult",
     "DoctorReport",
+    "check_isolation",
     "check_kernels",
     "check_log",
+    "check_preemption",
     "check_realtime",
     "check_socketcan",
     "consumed",

@@ -30,10 +30,11 @@ from hil.can.membus import MemoryNetwork
 from hil.config import DEFAULT_RIG, RigParams, default_rig_bytes, load_rig
 from hil.nodeconfig import ROLES, NodeConfig, with_changes
 from hil.runtime.clock import Clock, MonotonicClock
+from hil.runtime.isolation import cpu_sharing
 from hil.runtime.kernel import read_preemption
 from hil.runtime.loop import LoopStats, close_all, drain, run_lockstep, run_realtime, wait_for
 from hil.runtime.ratekeeper import Ratekeeper
-from hil.runtime.realtime import RealtimeSettings, apply_realtime
+from hil.runtime.realtime import RealtimeReport, RealtimeSettings, apply_realtime
 from hil.runtime.recorder import NullRecorder, Recorder
 from hil.runtime.stats import TimingStats
 from hil.scenario import BUILTIN, Scenario, load_scenario
@@ -489,9 +490,22 @@ def print_summary(summary: Mapping[str, Any]) -> None:
     print(f"HIL-SUMMARY {json.dumps(summary)}", flush=True)
 
 
-def apply_and_report(cfg: NodeConfig, rec: Recorder) -> list[dict[str, Any]]:
-    """Apply the real-time settings, log each outcome, return them for the summary."""
-    reports = apply_realtime(realtime_settings(cfg))
+def apply_and_report(
+    cfg: NodeConfig, rec: Recorder, logs: Iterable[Recorder] = ()
+) -> list[dict[str, Any]]:
+    """Apply the real-time settings, log each outcome, return them for the summary.
+
+    ``logs``: the process's logs; their writer processes are kept off ``cpu_affinity``'s CPUs.
+    In real time, each of those CPUs' sharing (`hil.runtime.isolation`) is one more row,
+    "applied" when the CPU is isolated, and logged as a warning when it is not.
+    """
+    helpers = [p for log in logs if (p := getattr(log, "writer_pid", None)) is not None]
+    reports = apply_realtime(realtime_settings(cfg), helpers)
+    if cfg.loop.mode == "realtime":
+        for cpu in cfg.realtime.cpu_affinity:
+            sharing = cpu_sharing(cpu, exclude_pids=[os.getpid(), *helpers])
+            detail = sharing.describe().partition(": ")[2]
+            reports.append(RealtimeReport(f"CPU {cpu} isolation", sharing.isolated, detail))
     for r in reports:
         level = "INFO" if r.applied else "WARNING"
         rec.event(0, level, "realtime", f"{r.setting}: {r.detail}")

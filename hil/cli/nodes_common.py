@@ -51,7 +51,7 @@ def serve(
         node: ControllerNode | EmulatorNode | None = None
         try:
             node = make(rig, rec)
-            rt = apply_and_report(cfg, rec)
+            rt = apply_and_report(cfg, rec, [log])
             # in real time its writer process starts first, not beside the loop's first cycles
             if cfg.loop.mode == "realtime" and ready_logs([log], stop=stop):
                 rec.event(0, "WARNING", "log", LOG_NOT_READY)

@@ -156,7 +156,9 @@ def _run(args: argparse.Namespace) -> int:
                         )
                 realtime: list[dict[str, Any]] = []
                 if cfg.loop.mode == "realtime":  # [realtime] applies to this process too
-                    realtime = apply_and_report(cfg, logs.get("controller", NullRecorder()))
+                    realtime = apply_and_report(
+                        cfg, logs.get("controller", NullRecorder()), logs.values()
+                    )
                 result = run_embedded(
                     cfg,
                     rig,

@@ -87,6 +87,11 @@ class WriterProcess:
         self._fd = fd
         self._stdout_head = b""  # what `wait_synced` read of the child's stdout, for `wait`
 
+    @property
+    def pid(self) -> int:
+        """The child's process id (a real-time parent keeps it off its CPUs)."""
+        return self._proc.pid
+
     @staticmethod
     def pack(items: list[tuple[Any, ...]]) -> bytes:
         """One batch as it crosses the pipe (length prefix and pickle).

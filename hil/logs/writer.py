@@ -196,6 +196,11 @@ class LogWriter(can.Listener):
             self._thread.start()
 
     @property
+    def writer_pid(self) -> int | None:
+        """The writer process's id, None when this log is written in a thread."""
+        return None if self._proc is None else self._proc.pid
+
+    @property
     def written(self) -> dict[str, int]:
         """Items written so far, per topic (updated by the writer thread or, with a writer
         process, at `close`)."""

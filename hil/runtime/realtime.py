@@ -12,6 +12,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 MCL_CURRENT = 1
@@ -57,6 +58,24 @@ def _set_affinity(cpus: tuple[int, ...]) -> RealtimeReport:
     return RealtimeReport(name, True, "applied")
 
 
+def _keep_off(pids: Sequence[int], cpus: tuple[int, ...]) -> RealtimeReport:
+    """Move the helper processes ``pids`` (the log writers) off ``cpus``, onto the rest of
+    the CPUs each may use: they start before the loop is pinned, so they would share its CPU
+    and, under a kernel with preemption ``none``, hold it in their write calls."""
+    name = f"log writers kept off CPU {','.join(map(str, cpus))}"
+    moved: set[int] = set()
+    try:
+        for pid in pids:
+            rest = os.sched_getaffinity(pid) - set(cpus)
+            if not rest:
+                return RealtimeReport(name, False, "not applied: no other CPU for them")
+            os.sched_setaffinity(pid, rest)
+            moved |= rest
+    except (OSError, ValueError, OverflowError) as err:
+        return RealtimeReport(name, False, f"not applied: {err}")
+    return RealtimeReport(name, True, f"applied (CPU {','.join(map(str, sorted(moved)))})")
+
+
 def _lock_memory() -> RealtimeReport:
     name = "mlockall(MCL_CURRENT|MCL_FUTURE)"
     libc_name = ctypes.util.find_library("c")
@@ -76,11 +95,19 @@ def _freeze_gc() -> RealtimeReport:
     return RealtimeReport("garbage collector frozen and disabled", True, "applied")
 
 
-def apply_realtime(settings: RealtimeSettings) -> list[RealtimeReport]:
-    """Apply each requested setting to the calling process; one report per requested setting."""
+def apply_realtime(
+    settings: RealtimeSettings, helper_pids: Sequence[int] = ()
+) -> list[RealtimeReport]:
+    """Apply each requested setting to the calling process; one report per requested setting.
+
+    ``helper_pids``: processes that serve the loop at normal priority (the log writers); with
+    ``cpu_affinity`` they are moved off the loop's CPUs (one more report).
+    """
     reports: list[RealtimeReport] = []
     if settings.cpu_affinity:
         reports.append(_set_affinity(settings.cpu_affinity))
+        if helper_pids and reports[-1].applied:
+            reports.append(_keep_off(helper_pids, settings.cpu_affinity))
     if settings.lock_memory:
         reports.append(_lock_memory())
     if settings.fifo_priority is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 import uuid
@@ -21,15 +22,18 @@ from hil.config import load_rig
 from hil.doctor import (
     CheckResult,
     DoctorReport,
+    check_isolation,
     check_kernels,
     check_log,
     check_preemption,
+    check_realtime,
     check_socketcan,
     device_name,
     parse_ip_link,
     run_doctor,
 )
 from hil.nodeconfig import NodeConfig, load_node_config, with_changes
+from hil.runtime.isolation import CpuSharing
 from hil.runtime.kernel import Preemption
 from hil.runtime.loop import close_all, run_realtime
 from hil.scenario import load_scenario
@@ -347,6 +351,30 @@ def test_check_preemption_warns_unless_a_fifo_loop_gets_its_cpu_promptly(
     assert row.status == status and row.name == "realtime: kernel"
     assert row.detail.startswith(f"preemption {model} (test), 6.1.0")
     assert ("boot with preempt=full or use a PREEMPT_RT kernel" in row.detail) == (status == "warn")
+
+
+def test_check_isolation_passes_an_isolated_cpu_and_warns_otherwise() -> None:
+    shared = CpuSharing(1, ("bash[12]",), ("36 virtio1-req.0",))
+    rows = check_isolation((0, 1), [CpuSharing(0, (), ()), shared])
+    assert [(r.name, r.status) for r in rows] == [
+        ("realtime: CPU 0", "pass"),
+        ("realtime: CPU 1", "warn"),
+    ]
+    assert rows[1].detail == (
+        "CPU 1: shared with 1 thread (bash[12]) and 1 interrupt (36 virtio1-req.0): isolate "
+        "it (tuna --cpus=1 --isolate, or boot with isolcpus=1; docs/deploy.md, An isolated CPU)"
+    )
+    (unpinned,) = check_isolation((), [])
+    assert unpinned.status == "warn" and unpinned.detail.startswith("no cpu_affinity: the loop")
+
+
+def test_check_realtime_reports_the_pinned_cpus_sharing() -> None:
+    cpu = min(os.sched_getaffinity(0))
+    cfg = with_changes(NodeConfig(), realtime={"cpu_affinity": (cpu,)})
+    rows = {r.name: r for r in check_realtime(cfg)}
+    assert rows[f"realtime: CPU {cpu}"].status in ("pass", "warn")  # what this machine has
+    assert rows[f"realtime: CPU {cpu}"].detail.startswith(f"CPU {cpu}: ")
+    assert not any(r.name.startswith("realtime: CPU") for r in check_realtime(NodeConfig()))
 
 
 def test_start_auto_on_a_real_bus_warns() -> None:

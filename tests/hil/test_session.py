@@ -491,3 +491,58 @@ def test_a_real_time_node_logs_the_kernel_preemption(
     rec = MemoryRecorder()
     apply_and_report(with_changes(NodeConfig(), loop={"mode": "lockstep"}), rec)  # no matter
     assert not any("preemption" in e[3] for e in rec.events)
+
+
+@pytest.mark.parametrize(("isolated", "level"), [(True, "INFO"), (False, "WARNING")])
+def test_a_pinned_real_time_node_moves_its_log_writers_and_reports_its_cpu(
+    monkeypatch: pytest.MonkeyPatch, isolated: bool, level: str
+) -> None:
+    """With cpu_affinity, the log writer processes leave the loop's CPU, and the CPU's
+    sharing is a row of the real-time report (a WARNING event when it is shared)."""
+    import subprocess
+    import sys
+
+    from hil.runtime.isolation import CpuSharing
+    from hil.session import apply_and_report
+
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        pytest.skip("needs two CPUs to keep a log writer off the loop's")
+    seen: list[tuple[int, list[int]]] = []
+
+    def sharing(cpu: int, *, exclude_pids: list[int]) -> CpuSharing:
+        seen.append((cpu, list(exclude_pids)))
+        return CpuSharing(cpu, () if isolated else ("bash[12]",), ())
+
+    monkeypatch.setattr("hil.session.cpu_sharing", sharing)
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+
+    class Log(MemoryRecorder):
+        writer_pid = child.pid
+
+    mine = os.sched_getaffinity(0)
+    cfg = with_changes(
+        NodeConfig(),
+        loop={"mode": "realtime"},
+        realtime={"cpu_affinity": (cpus[1],), "freeze_gc": False},
+    )
+    rec = MemoryRecorder()
+    try:
+        rows = apply_and_report(cfg, rec, [Log(), NullRecorder()])
+        assert cpus[1] not in os.sched_getaffinity(child.pid)
+    finally:
+        os.sched_setaffinity(0, mine)
+        child.kill()
+        child.wait()
+    assert [r["setting"] for r in rows] == [
+        f"CPU affinity {cpus[1]}",
+        f"log writers kept off CPU {cpus[1]}",
+        f"CPU {cpus[1]} isolation",
+    ]
+    assert rows[2]["applied"] is isolated
+    assert seen == [(cpus[1], [os.getpid(), child.pid])]  # the node and its writer left out
+    detail = "isolated (no other thread, no interrupt)" if isolated else "shared with 1 thread"
+    assert any(
+        e[1:3] == (level, "realtime") and e[3].startswith(f"CPU {cpus[1]} isolation: {detail}")
+        for e in rec.events
+    )

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,7 +79,9 @@ def test_run_in_real_time_applies_the_realtime_section(
 
     asked: list[RealtimeSettings] = []
 
-    def fake_apply(settings: RealtimeSettings) -> list[RealtimeReport]:  # not on pytest itself
+    def fake_apply(  # not on pytest itself
+        settings: RealtimeSettings, helper_pids: Sequence[int] = ()
+    ) -> list[RealtimeReport]:
         asked.append(settings)
         return [RealtimeReport(f"SCHED_FIFO priority {settings.fifo_priority}", False, "EPERM")]
 
