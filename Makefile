@@ -46,6 +46,7 @@ bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_pump.py
 	$(PY) benchmarks/bench_mcap_write.py
 	$(PY) benchmarks/bench_host.py
+	-$(PY) benchmarks/bench_host_latency.py --duration $(BENCH_JITTER_S)
 
 vcan: $(VENV)/.installed
 	bash scripts/run-vcan-tests.sh

@@ -9,9 +9,12 @@ import os
 import platform
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
+
+from hil.runtime.isolation import cpu_sharing
+from hil.runtime.realtime import RealtimeSettings, apply_realtime
 
 
 def machine() -> str:
@@ -28,6 +31,18 @@ def machine() -> str:
     from hil.native import describe
 
     return f"{os.cpu_count()} CPUs, {model}, Python {sys.version.split()[0]}; {describe()}"
+
+
+def pin(cpu: int | None, logs: Iterable[object]) -> str:
+    """Pin this process to ``cpu`` as ``[realtime] cpu_affinity`` does (the logs' writer
+    processes moved off it) and say what else shares that CPU; ``"not pinned"`` for None."""
+    if cpu is None:
+        return "not pinned"
+    helpers = [p for log in logs if (p := getattr(log, "writer_pid", None)) is not None]
+    for rep in apply_realtime(RealtimeSettings(cpu_affinity=(cpu,)), helpers):
+        if not rep.applied:
+            raise SystemExit(f"{rep.setting}: {rep.detail}")
+    return cpu_sharing(cpu, exclude_pids=[os.getpid(), *helpers]).describe()
 
 
 def summary_us(samples_ns: Sequence[int] | np.ndarray) -> dict[str, float]:

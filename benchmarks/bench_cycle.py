@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_cycle.py [--duration S] [--freeze-gc]
-        [--writer {pumped,thread}] [--scenario NAME]
+        [--writer {pumped,thread}] [--scenario NAME] [--cpu N]
 
 The embedded pair of ``hil run --bus virtual`` (`hil.session`: both nodes, in-process
 `MemoryBus`), stepped in lockstep like `hil.session.run_embedded`, paper scenario (or
@@ -19,7 +19,8 @@ on its own and reported as "pump"), or, with ``--writer thread``, by the writer'
 thread, which then takes the GIL in between the loop's cycles (lockstep produces faster than
 real time). The share of a core is the loop thread's CPU time per cycle times the rate
 (500 Hz), with and without the pump; the writer process's serialisation is not in it (see
-docs/performance.md).
+docs/performance.md). ``--cpu N`` pins the loop to CPU ``N`` and its log writer off it, as
+``[realtime] cpu_affinity`` does, and prints what else shares that CPU.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import fmt, machine, summary_us
+from _common import fmt, machine, pin, summary_us
 
 from controller.node import ControllerNode
 from hil.can.membus import MemoryNetwork
@@ -55,6 +56,7 @@ def main() -> None:
         help="who forwards the log to its writer process: the loop after each cycle, or a thread",
     )
     ap.add_argument("--scenario", default="paper", help="built-in scenario or scenario file")
+    ap.add_argument("--cpu", type=int, help="pin the loop to this CPU (log writer off it)")
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="bench_cycle_"))
     cfg = with_changes(
@@ -75,6 +77,7 @@ def main() -> None:
     pump = getattr(log, "pump", None) if pumped else None
     emu = EmulatorNode(rig, cfg, scenario, emu_buses)
     ctl = ControllerNode(rig, cfg, scenario, ctl_buses, params, log)
+    where = pin(args.cpu, [log])
     period_ns = cfg.loop.period_ns
     n_max = round(args.duration * 1e9 / period_ns) + 10_000
     wall = np.zeros(n_max, dtype=np.int64)
@@ -127,6 +130,7 @@ def main() -> None:
         f"{args.duration:g} s {args.scenario} scenario, gc {'frozen' if args.freeze_gc else 'on'}; "
         f"{machine()}"
     )
+    print(f"  loop's CPU: {where}")
     print(
         f"  controller: final state {ctl.mode.name}, fault {ctl.fault.name}, "
         f"{ctl.law_calls} law ticks"

@@ -3,6 +3,7 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_jitter.py [--duration S] [--threads] [--log] [--freeze-gc]
+        [--cpu N]
 
 Default (one loop): what ``hil run --mode realtime`` runs without vcan
 (`hil.session.serve_both`): one `Ratekeeper` (absolute deadlines on the monotonic clock, 500 Hz,
@@ -10,7 +11,9 @@ missed deadlines caught up) serves both nodes at every deadline, emulator then c
 ``--threads``: the former shape, for comparison: each node in its own thread on its own
 Ratekeeper. Paper scenario, in-process buses, logging off unless
 ``--log``. Lateness is wake-up time minus deadline of every controller cycle; an
-overrun is a cycle that ended after the next deadline. Non-RT kernel, no SCHED_FIFO.
+overrun is a cycle that ended after the next deadline. Non-RT kernel, no SCHED_FIFO (``chrt -f
+50`` in front for it). ``--cpu N`` pins the process to CPU ``N`` (as ``[realtime] cpu_affinity``
+does, log writers kept off it) and prints what else shares that CPU (`hil.runtime.isolation`).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import machine
+from _common import machine, pin
 
 from controller.node import ControllerNode
 from hil.can.membus import MemoryNetwork
@@ -61,10 +64,12 @@ def _report(name: str, rk: Ratekeeper) -> None:
     print(f"    lateness histogram [us]: {', '.join(parts)}")
 
 
-def _one_loop(emu: EmulatorNode, ctl: ControllerNode, period_ns: int) -> Ratekeeper:
+def _one_loop(
+    emu: EmulatorNode, ctl: ControllerNode, period_ns: int, clock: MonotonicClock
+) -> Ratekeeper:
     """Both nodes on one Ratekeeper exactly as `hil run --mode realtime` runs them
     (`hil.session.serve_both`, missed deadlines caught up)."""
-    rk = Ratekeeper(period_ns, MonotonicClock(), catch_up=True)
+    rk = Ratekeeper(period_ns, clock, catch_up=True)
     serve_both(emu, ctl, period_ns, rk, TimingStats())
     return rk
 
@@ -76,6 +81,13 @@ def main() -> None:
     ap.add_argument("--threads", action="store_true", help="one thread per node (former shape)")
     ap.add_argument("--log", action="store_true", help="MCAP logging on (both nodes)")
     ap.add_argument("--freeze-gc", action="store_true", help="gc.freeze() and disable first")
+    ap.add_argument("--cpu", type=int, help="pin the loop to this CPU (log writers off it)")
+    ap.add_argument(
+        "--spin-us",
+        type=float,
+        default=MonotonicClock().spin_ns / 1e3,
+        help="spin this long before each deadline instead of sleeping (default: the loop's)",
+    )
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="bench_jitter_"))
     cfg = with_changes(
@@ -96,6 +108,7 @@ def main() -> None:
     emu = EmulatorNode(rig, cfg, scenario, emu_buses, logs.get("emulator"))
     ctl = ControllerNode(rig, cfg, scenario, ctl_buses, params, logs.get("controller"))
     ready_logs(logs.values())  # as hil run: the writer processes started before the loop
+    where = pin(args.cpu, logs.values())  # as hil run's [realtime] cpu_affinity
     if args.freeze_gc:
         gc.collect()
         gc.freeze()
@@ -113,7 +126,7 @@ def main() -> None:
             stop.set()
             th.join(5)
         else:
-            rk = _one_loop(emu, ctl, cfg.loop.period_ns)
+            rk = _one_loop(emu, ctl, cfg.loop.period_ns, MonotonicClock(round(args.spin_us * 1e3)))
     finally:
         close_all([*emu_buses.values(), *ctl_buses.values()])
         error = close_logs(logs.values())
@@ -124,8 +137,10 @@ def main() -> None:
         f"bench_jitter: real-time loops at {cfg.loop.rate:g} Hz for {args.duration:g} s, both "
         f"nodes in one process ({'two threads' if args.threads else 'one loop'}), logging "
         f"{'on' if args.log else 'off'}, gc "
-        f"{'frozen' if args.freeze_gc else 'on'}; final state {ctl.mode.name}; {machine()}"
+        f"{'frozen' if args.freeze_gc else 'on'}, spin {args.spin_us:g} us; final state "
+        f"{ctl.mode.name}; {machine()}"
     )
+    print(f"  loop's CPU: {where}")
     if ctl.fault_detail:
         print(f"  fault: {ctl.fault.name} ({ctl.fault_detail})")
     _report("controller", rk)
