@@ -286,6 +286,14 @@ class ControllerNode:
         self.tracking = TrackingStats(self.n)
         # a task-space scenario: the coupled law (controller.redundancy), orientation tracking
         self.targets, self.orientation = task_controller(rig, scenario, params, self.period_ns)
+        #: Where the scenario starts each leg (y_ref at tau = 0) [m]: RUNNING waits until every
+        #: leg is within ``limits.start_tolerance`` of it (`_start_offset`).
+        self._y_start = (
+            [float(y) for y in self.targets.targets.strokes(0.0)]
+            if self.targets is not None
+            else [float(f(0.0)) for f in self._ref_at]
+        )
+        self._start_held = ""  # the start-position hold last logged (`_start_offset`)
         self.frames_sent = 0
         self.frames_received = 0
         self.rejected: dict[str, int] = {}
@@ -668,6 +676,8 @@ class ControllerNode:
             )
             if detail or not ready:  # what it waits for, for a run that never starts
                 self.waiting_for = detail or self._not_ready(states)
+            elif sensors_valid and (far := self._start_offset(t_ns)):
+                ready, detail, self.waiting_for = False, far, far
             if self._operator_start and not self.listen_only:
                 ready = self._operator_gate(t_ns, ready and sensors_valid, detail, states)
         key = (
@@ -724,6 +734,26 @@ class ControllerNode:
                     t_ns, "INFO", "start", f"every device valid: waiting for {_START_WAIT}"
                 )
         return False
+
+    def _start_offset(self, t_ns: int) -> str:
+        """The first leg farther than ``limits.start_tolerance`` from where the scenario starts
+        it, or "". RUNNING's first tick would see that whole difference as a step of the
+        reference (and after a reset, tau starts at 0 again wherever the fault left the
+        legs): the start waits instead, and says so once (a WARNING event)."""
+        tol = self.cfg.limits.start_tolerance
+        far = ""
+        for i, (y, y0) in enumerate(zip(self._y, self._y_start, strict=True)):
+            if abs(y - y0) > tol:
+                far = (
+                    f"{self.pos[i]}: leg {i + 1} at {y:.4f} m, the scenario starts it at "
+                    f"{y0:.4f} m (limits.start_tolerance {tol * 1e3:g} mm)"
+                )
+                break
+        if bool(far) != bool(self._start_held):
+            if far:
+                self.rec.event(t_ns, "WARNING", "start", f"start held: {far}")
+            self._start_held = far
+        return far
 
     def _not_ready(self, states: list[float | None]) -> str:
         """Why the valve side keeps WAIT_SENSORS: the first driver not DISABLED without a

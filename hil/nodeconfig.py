@@ -254,6 +254,16 @@ class Limits:
         plausible=("0.01 um", "10 mm"),
     )
 
+    # a leg farther than this from where the scenario starts it would see a step of the
+    # whole difference at RUNNING's first tick: the start (and a reset's restart) waits
+    start_tolerance: float = quantity(
+        "m",
+        "-",
+        "largest |y - y_ref(0)| of a leg at the start (the scenario restarts after a reset)",
+        default=0.01,
+        plausible=("0.1 mm", "20 m"),
+    )
+
     def validate(self) -> None:
         """The soft stroke window must be non-empty; spool limits within the stroke."""
         lo, hi = self.stroke_min + self.stroke_margin, self.stroke_max - self.stroke_margin

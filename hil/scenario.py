@@ -19,7 +19,7 @@ same sinusoid, as in the paper where the load model is exact).
 
 Task-space scenarios (`hil.taskspace`) give the platform's orientation instead of leg strokes
 and run on the coupled plant (the legs' loads emerge from the platform's dynamics). Built-in
-``tilt``: roll 5 deg sin(2 pi 0.05 t), pitch 3 deg sin(2 pi 0.05 t + pi/2). In a file::
+``tilt``: roll 5 deg sin(2 pi 0.05 t), pitch 3 deg sin(2 pi 0.05 t), from level. In a file::
 
     name = "tilt-step"
     duration = "30 s"
@@ -28,7 +28,7 @@ and run on the coupled plant (the legs' loads emerge from the platform's dynamic
     settle = "10 s"                 # steady-state statistics start here
     preload = "0 N"                 # internal force the load model asks for
     roll = { amplitude = "5 deg", frequency = "0.05 Hz" }
-    pitch = { amplitude = "3 deg", frequency = "0.05 Hz", phase = "90 deg" }
+    pitch = { amplitude = "3 deg", frequency = "0.05 Hz", phase = "180 deg" }
 
     [[task.steps]]                  # jerk-limited steps, added to the sines
     axis = "roll"

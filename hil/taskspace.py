@@ -218,12 +218,17 @@ class TaskSpace:
 
 
 def tilt_task() -> TaskSpace:
-    """Built-in ``tilt``: roll 5 deg sin(2 pi 0.05 t), pitch 3 deg sin(2 pi 0.05 t + pi/2)."""
+    """Built-in ``tilt``: roll 5 deg sin(2 pi 0.05 t), pitch 3 deg sin(2 pi 0.05 t).
+
+    It starts level, where the platform rests: RUNNING waits until every leg is within
+    ``limits.start_tolerance`` of the reference at tau = 0 (until session 11 pitch had a phase
+    of pi/2 and began at 3 deg, a step of 62 mm on every leg at the first tick).
+    """
     return TaskSpace(
         reference=OrientationReference(
             sines=(
                 AxisSine(amplitude_rad=math.radians(5.0), frequency_hz=0.05),
-                AxisSine(amplitude_rad=math.radians(3.0), frequency_hz=0.05, phase_rad=math.pi / 2),
+                AxisSine(amplitude_rad=math.radians(3.0), frequency_hz=0.05),
                 AxisSine(),
             )
         )

@@ -20,6 +20,8 @@ end of the run; no window: the whole run), e.g. ``crc:POS_1@10-12`` or ``noise:P
   (both signals when ``.SIG`` is omitted); deterministic: drawn from ``(seed, fault, t_ns)``;
 - ``drift:MSG[.SIG]=RATE`` — the signal reads ``RATE * (t - START)`` off, RATE in its unit
   per second;
+- ``offset:MSG[.SIG]=VALUE`` — the signal reads VALUE off, in its unit (a miscalibrated
+  sensor, or, from the controller's side, a leg that stands away from where it reads);
 - ``valve_stuck:LEG[=PCT]`` — the valve's spool stops following its setpoint: held at the
   target it had when the fault started, or at PCT % of x_v,max (the driver still reports
   its state, the status frame the real spool position);
@@ -63,6 +65,7 @@ KINDS: Final = (
     "stuck",
     "noise",
     "drift",
+    "offset",
     "valve_stuck",
     "supply",
     "flood",
@@ -71,7 +74,7 @@ KINDS: Final = (
 )
 _FRAME_KINDS: Final = ("crc", "dropout", "counter", "delay")
 _LEG_KINDS: Final = ("stuck", "valve_stuck")
-_SIGNAL_KINDS: Final = ("noise", "drift")
+_SIGNAL_KINDS: Final = ("noise", "drift", "offset")
 #: Columns of the emulator's measurement array ``(y, ydot, p1, p2)`` per sensor signal.
 SIGNAL_COLUMNS: Final = {
     "POS": {"Position": 0, "Velocity": 1},
@@ -176,7 +179,7 @@ def _leg(text: str, target: str) -> None:
 def _check(text: str, kind: str, target: str, value: float | None) -> None:
     """Raise `ConfigError` unless ``target`` and ``value`` suit ``kind``."""
     sent = _sent_messages()
-    needs_value = kind in ("delay", "noise", "drift", "supply", "flood", "status")
+    needs_value = kind in ("delay", "noise", "drift", "offset", "supply", "flood", "status")
     if needs_value and value is None:
         raise ConfigError(f"--fault {text!r}: {kind} needs a value (see `hil emulator --help`)")
     if not needs_value and kind != "valve_stuck" and value is not None:
@@ -384,7 +387,8 @@ class FaultPlan:
     def measurements(self, t_ns: int, x: np.ndarray) -> np.ndarray:
         """Sensor values, shape ``(n_legs, 4)`` of (y, ydot, p1, p2), as the sensors report them.
 
-        ``stuck`` first, then ``drift``, then ``noise``; the input is not modified.
+        ``stuck`` first, then ``drift``, ``offset`` and ``noise`` in the plan's order; the input
+        is not modified.
         """
         if not self.faults:
             return x
@@ -407,6 +411,8 @@ class FaultPlan:
             idx = [cols[sig]] if sig else list(cols.values())
             if f.kind == "drift":
                 out[leg, idx] += f.value * (t_ns - f.start_ns) / 1e9
+            elif f.kind == "offset":
+                out[leg, idx] += f.value
             else:
                 rng = np.random.default_rng([self.seed, i, t_ns])
                 out[leg, idx] += f.value * rng.standard_normal(len(idx))

@@ -18,14 +18,20 @@ from controller.node import ControllerNode
 from controller.states import Fault, Mode
 from hil.can.membus import MemoryNetwork
 from hil.can.packer import Packer
+from hil.nodeconfig import with_changes
 from hil.runtime.loop import close_all
 from hil.runtime.recorder import MemoryRecorder
 from hil.scenario import load_scenario
 from hil.session import design, memory_buses
 from plant_emulator.faults import FaultPlan
 from plant_emulator.node import EmulatorNode
-from tests.controller.test_node import CFG, PERIOD, RIG, _step
+from tests.controller.test_node import CFG as NODE_CFG
+from tests.controller.test_node import PERIOD, RIG, _step
 from tests.wrapped_bus import WrappedBus
+
+#: These tests are about the press: a restart after a reset may begin wherever the fault left
+#: the legs (the start position's own tests: test_start_position.py).
+CFG = with_changes(NODE_CFG, limits={"start_tolerance": 5.0})
 
 #: The panel: the ResetRequest to send before step k, or None for no frame.
 Panel = Callable[[int], int | None]

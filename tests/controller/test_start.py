@@ -12,9 +12,8 @@ from controller.states import Fault, Mode
 from hil.nodeconfig import with_changes
 from hil.runtime.recorder import MemoryRecorder
 from tests.controller import test_reset
-from tests.controller.test_node import CFG
 
-OPERATOR = with_changes(CFG, loop={"start": "operator"})
+OPERATOR = with_changes(test_reset.CFG, loop={"start": "operator"})  # any start position
 
 
 def _run(panel: test_reset.Panel, steps: int, faults: list[str] | None = None):  # type: ignore[no-untyped-def]

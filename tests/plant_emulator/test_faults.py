@@ -238,6 +238,17 @@ def test_drift_adds_rate_times_time_since_start_in_its_window_only() -> None:
     assert np.array_equal(X, np.array([[0.1, 0.2, 1e7, 5e6], [0.3, 0.4, 1.1e7, 6e6]]))
 
 
+def test_offset_adds_its_value_in_its_window_only() -> None:
+    plan = FaultPlan.parse(["offset:POS_1.Position=0.05@0.01-0.02"])
+    for k in range(15):
+        expected = X.copy()
+        if 5 <= k < 10:
+            expected[0, 0] += 0.05
+        assert np.array_equal(plan.measurements(k * PERIOD, X), expected)
+    both = FaultPlan.parse(["offset:PRES_2=-1e5"]).measurements(0, X)  # both chambers
+    assert np.array_equal(both[1, 2:], X[1, 2:] - 1e5) and np.array_equal(both[0], X[0])
+
+
 def test_noise_is_gaussian_with_the_given_sigma_deterministic_and_only_on_its_target() -> None:
     t = np.arange(4000) * PERIOD
     plan = FaultPlan.parse(["noise:POS_1=0.001@0-10"])
