@@ -293,7 +293,7 @@ class ControllerNode:
             if self.targets is not None
             else [float(f(0.0)) for f in self._ref_at]
         )
-        self._start_held = ""  # the start-position hold last logged (`_start_offset`)
+        self._start_held = False  # "start held" said in this stay in WAIT_SENSORS
         self.frames_sent = 0
         self.frames_received = 0
         self.rejected: dict[str, int] = {}
@@ -635,6 +635,17 @@ class ControllerNode:
                 verdict = safety.check(self.cfg.limits, meas, zeros, zeros, 0, t_ns)
                 if verdict.fault is not Fault.NONE:
                     fault, detail = verdict.fault, verdict.detail
+                elif far := self._start_offset():  # the restart would begin at tau = 0
+                    fault, detail = Fault.TRACKING_ERROR, far
+        # READY -> RUNNING begins the scenario at tau = 0: a leg that moved away from its
+        # start since WAIT_SENSORS would see the step the start gate keeps out
+        if (
+            fault is Fault.NONE
+            and sensors_valid
+            and self.mode is Mode.READY
+            and (far := self._start_offset())
+        ):
+            fault, detail = Fault.TRACKING_ERROR, far
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
         # (the DBC: a lost ESTOP frame counts as STOP); before that it only blocks start-up
         stop_s, stop_v = _signal(sp, "ESTOP", "StopRequest"), _signal(vp, "ESTOP", "StopRequest")
@@ -674,12 +685,16 @@ class ControllerNode:
                     for v in map(values, self.status)
                 )
             )
-            if detail or not ready:  # what it waits for, for a run that never starts
-                self.waiting_for = detail or self._not_ready(states)
-            elif sensors_valid and (far := self._start_offset(t_ns)):
-                ready, detail, self.waiting_for = False, far, far
+            far = self._start_offset() if sensors_valid else ""
+            if far and ready and not detail and not self._start_held:
+                self._start_held = True  # said once per stay in WAIT_SENSORS
+                self.rec.event(t_ns, "WARNING", "start", f"start held: {far}")
+            if detail or not ready or far:  # what it waits for, for a run that never starts
+                self.waiting_for = detail or self._not_ready(states) or far
+            ready = ready and not far
             if self._operator_start and not self.listen_only:
-                ready = self._operator_gate(t_ns, ready and sensors_valid, detail, states)
+                why = detail or far
+                ready = self._operator_gate(t_ns, ready and sensors_valid, why, states)
         key = (
             sensors_valid,
             valves_enabled,
@@ -735,25 +750,20 @@ class ControllerNode:
                 )
         return False
 
-    def _start_offset(self, t_ns: int) -> str:
+    def _start_offset(self) -> str:
         """The first leg farther than ``limits.start_tolerance`` from where the scenario starts
         it, or "". RUNNING's first tick would see that whole difference as a step of the
         reference (and after a reset, tau starts at 0 again wherever the fault left the
-        legs): the start waits instead, and says so once (a WARNING event)."""
+        legs): the start waits (WAIT_SENSORS), a reset is refused, and a leg that moves away
+        during READY is a fault (TRACKING_ERROR)."""
         tol = self.cfg.limits.start_tolerance
-        far = ""
         for i, (y, y0) in enumerate(zip(self._y, self._y_start, strict=True)):
-            if abs(y - y0) > tol:
-                far = (
+            if not abs(y - y0) <= tol:  # a NaN is far too
+                return (
                     f"{self.pos[i]}: leg {i + 1} at {y:.4f} m, the scenario starts it at "
                     f"{y0:.4f} m (limits.start_tolerance {tol * 1e3:g} mm)"
                 )
-                break
-        if bool(far) != bool(self._start_held):
-            if far:
-                self.rec.event(t_ns, "WARNING", "start", f"start held: {far}")
-            self._start_held = far
-        return far
+        return ""
 
     def _not_ready(self, states: list[float | None]) -> str:
         """Why the valve side keeps WAIT_SENSORS: the first driver not DISABLED without a
@@ -844,7 +854,7 @@ class ControllerNode:
         if mode is Mode.READY:
             self._t_ready_ns = t_ns
         if self.mode is Mode.WAIT_SENSORS:  # a start is for one run
-            self._start_granted = self._start_noted = False
+            self._start_granted = self._start_noted = self._start_held = False
         if outputs_enabled(self.mode) and not outputs_enabled(mode):
             self._t_disabled_ns = t_ns  # the disable commands start now
         if mode is Mode.RUNNING:  # the scenario (and its time tau) starts here, after a reset too

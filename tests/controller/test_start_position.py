@@ -9,6 +9,8 @@ leg, where it stands and where the scenario starts it.
 
 from __future__ import annotations
 
+import pytest
+
 from controller.states import Fault, Mode
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.recorder import MemoryRecorder
@@ -75,15 +77,61 @@ def test_an_operators_press_is_refused_while_a_leg_is_away() -> None:
     assert said[1][2].startswith("start refused: POS_1: leg 1 at 0.19"), said
 
 
-def test_after_a_reset_the_restart_waits_for_the_legs_at_the_start() -> None:
+@pytest.mark.parametrize("start", ["auto", "operator"])
+def test_a_reset_is_refused_while_a_leg_is_away_from_the_start(start: str) -> None:
     """E-stop at 0.5-0.7 s; from 1.0 s leg 1 reads 0.3 m off (it stands elsewhere now); a
-    valid press at 1.4 s leaves FAULT, and the scenario would begin again at tau = 0 with a
-    0.3 m step: the start is held instead."""
+    valid press at 1.4 s: the restart would begin at tau = 0 with a 0.3 m step. Refused,
+    naming the leg (a reset accepted and the start only held would start the rig by itself
+    once the leg came back, with no one's press)."""
     panel = test_reset._every_100ms(lambda k: 0 if 600 <= k < 700 else 1)
     faults = ["estop@0.5-0.7", "offset:POS_1.Position=0.3@1.0"]
-    mode, fault, modes, runs, said, states = _run(panel, 900, faults)
-    assert (mode, fault, runs) == (Mode.WAIT_SENSORS, Fault.NONE, 1), modes
-    assert modes[-2:] == ["FAULT", "WAIT_SENSORS"]
-    assert (1.4, "FAULT -> WAIT_SENSORS") in states
-    assert len(said) == 1 and said[0][:2] == (1.402, "WARNING"), said
-    assert said[0][2].startswith("start held: POS_1: leg 1 at 0.")
+    cfg = with_changes(CFG, loop={"start": start})
+    rec = MemoryRecorder()
+    old = test_reset.CFG
+    test_reset.CFG = cfg
+    try:
+        mode, fault, modes, runs = test_reset._run(panel, 900, faults, rec=rec)
+    finally:
+        test_reset.CFG = old
+    # operator: no press before the E-stop, so no run; the reset press would have been its start
+    assert (mode, fault, runs) == (Mode.FAULT, Fault.ESTOP, int(start == "auto")), modes
+    refused = [
+        (round(e[0] / 1e9, 3), e[3])
+        for e in rec.events
+        if e[2] == "reset" and e[3].startswith("reset refused")
+    ]
+    assert [t for t, _ in refused] == [1.4], refused
+    assert refused[0][1].startswith("reset refused: POS_1: leg 1 at 0.29"), refused
+    assert refused[0][1].endswith(
+        "the scenario starts it at 0.0000 m (limits.start_tolerance 10 mm)"
+    )
+
+
+def test_a_leg_that_moves_away_during_ready_is_a_fault() -> None:
+    """READY at 22 ms (valves asked to enable at spool 0), RUNNING due at 24 ms: leg 4 reads
+    5 cm off from 23 ms. RUNNING would begin the scenario with that step: TRACKING_ERROR."""
+    mode, fault, modes, runs, _, states = _run(
+        lambda k: None, 100, ["offset:POS_4.Position=0.05@0.023"]
+    )
+    assert (mode, fault, runs) == (Mode.FAULT, Fault.TRACKING_ERROR, 0), modes
+    assert modes == ["WAIT_SENSORS", "READY", "FAULT"]
+    assert states[-1][1].startswith("READY -> FAULT (TRACKING_ERROR: POS_4: leg 4 at 0.05"), states
+
+
+def test_the_task_space_start_is_the_inverse_kinematics_at_tau_zero() -> None:
+    """For `tilt` the start is the legs' strokes at the reference pose of tau = 0: level, where
+    the coupled platform rests (before session 11: 3 deg pitch, +-62 mm)."""
+    from controller.node import ControllerNode
+    from hil.can.membus import MemoryNetwork
+    from hil.runtime.loop import close_all
+    from hil.session import design, memory_buses
+
+    scenario = load_scenario("tilt", RIG.n_legs, 2.0)
+    buses = memory_buses(MemoryNetwork(), "controller")
+    try:
+        ctl = ControllerNode(RIG, CFG, scenario, buses, design(CFG, RIG, scenario))
+    finally:
+        close_all(buses.values())
+    assert ctl.targets is not None
+    assert ctl._y_start == [float(y) for y in ctl.targets.targets.strokes(0.0)]
+    assert max(map(abs, ctl._y_start)) < 1e-12
