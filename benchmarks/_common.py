@@ -9,6 +9,7 @@ import os
 import platform
 import subprocess
 import sys
+import threading
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -42,7 +43,7 @@ def pin(cpu: int | None, logs: Iterable[object]) -> str:
     for rep in apply_realtime(RealtimeSettings(cpu_affinity=(cpu,)), helpers):
         if not rep.applied:
             raise SystemExit(f"{rep.setting}: {rep.detail}")
-    return cpu_sharing(cpu, exclude_pids=[os.getpid(), *helpers]).describe()
+    return cpu_sharing(cpu, exclude_tids=[threading.get_native_id()]).describe()
 
 
 def summary_us(samples_ns: Sequence[int] | np.ndarray) -> dict[str, float]:

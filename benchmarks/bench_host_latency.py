@@ -12,10 +12,11 @@ wake-ups (``--laptop``). ``--no-idle`` runs cyclictest's default instead, which 
 ``/dev/cpu_dma_latency`` so the CPU polls rather than idles: on a VM the host then sees a
 vCPU that never sleeps (docs/performance.md, "Session 11"). Whatever wakes such a loop late
 wakes ours late too, so its stalls are the floor of `bench_jitter.py`'s overruns on the same
-minutes. Prints the wake-up lateness (median, p99, max), the stalls (runs of wake-ups at least
-1 ms and at least a whole period late; one stall is one overrun of ours, as
-`hil.runtime.ratekeeper` counts them), the CPU's steal time over the run (``/proc/stat``: time
-the hypervisor ran something else) and what shares the CPU (`hil.runtime.isolation`).
+minutes. Prints the wake-up lateness (median, p99, max), the stalls (runs of consecutive
+wake-ups at least 1 ms late, and, counted apart, at least a whole period late: such a stall is
+an overrun of any loop at that period, however little it does; ours, ~0.3 ms of work a
+cycle, overruns from ~1.7 ms on), the CPU's steal time over the run (``/proc/stat``: time the
+hypervisor ran something else) and what shares the CPU (`hil.runtime.isolation`).
 """
 
 from __future__ import annotations
@@ -80,9 +81,13 @@ def main() -> int:
     if exe is None:
         print("bench_host_latency: cyclictest not found (Debian: apt install rt-tests)")
         return 2
-    sharing = cpu_sharing(args.cpu, exclude_pids=[os.getpid()])
     stat = Path("/proc/stat")
-    before = steal_ticks(args.cpu, stat.read_text())
+    try:
+        before = steal_ticks(args.cpu, stat.read_text())
+    except (OSError, ValueError) as err:
+        print(f"bench_host_latency: --cpu {args.cpu}: {err}")
+        return 2
+    sharing = cpu_sharing(args.cpu, exclude_pids=[os.getpid()])
     cmd = [exe, "-m", "-p", str(args.priority), "-i", str(args.period_us), "-D", str(args.duration)]
     proc = subprocess.run(
         [*cmd, "-q", "-t", "1", "-a", str(args.cpu), "-v", *([] if args.no_idle else ["--laptop"])],

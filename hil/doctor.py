@@ -495,15 +495,17 @@ def check_realtime(cfg: NodeConfig) -> list[CheckResult]:
     if r.fifo_priority:
         out.append(check_preemption(read_preemption(), os.uname().release))
     if r.fifo_priority or r.cpu_affinity:
-        out.extend(check_isolation(r.cpu_affinity, [cpu_sharing(c) for c in r.cpu_affinity]))
+        mine = [os.getpid()]  # the doctor itself is not there when the node runs
+        sharing = [cpu_sharing(c, exclude_pids=mine) for c in r.cpu_affinity]
+        out.extend(check_isolation(r.cpu_affinity, sharing))
     return out
 
 
 def check_isolation(cpus: tuple[int, ...], sharing: list[CpuSharing]) -> list[CheckResult]:
     """The loop's CPUs (``[realtime] cpu_affinity``, `hil.runtime.isolation`): pass for an
-    isolated CPU, warn for one that other threads or interrupts share, and warn when the loop
-    is not pinned at all. (The doctor itself is not among the sharers: it never runs the loop
-    and the node it checks runs after it.)"""
+    isolated CPU, warn for one that other threads or interrupts share (the doctor's own
+    process left out: the node runs after it) and for a loop that is not pinned at all; fail
+    for a CPU that is not online."""
     if not cpus:
         return [
             CheckResult(
@@ -515,17 +517,18 @@ def check_isolation(cpus: tuple[int, ...], sharing: list[CpuSharing]) -> list[Ch
         ]
     rows = []
     for s in sharing:
-        if s.isolated:
-            rows.append(CheckResult(f"realtime: CPU {s.cpu}", "pass", s.describe()))
-            continue
-        rows.append(
-            CheckResult(
-                f"realtime: CPU {s.cpu}",
-                "warn",
-                f"{s.describe()}: isolate it (tuna --cpus={s.cpu} --isolate, or boot with "
-                f"isolcpus={s.cpu}; docs/deploy.md, An isolated CPU)",
+        name = f"realtime: CPU {s.cpu}"
+        if not s.online:
+            rows.append(CheckResult(name, "fail", f"{s.describe()}: cpu_affinity names it"))
+        elif s.isolated:
+            rows.append(CheckResult(name, "pass", s.describe()))
+        else:
+            how = (
+                f"isolate it (tuna --cpus={s.cpu} --isolate and the workqueue mask, or boot "
+                f"with isolcpus=managed_irq,domain,{s.cpu} irqaffinity=<the other CPUs>; "
+                "docs/deploy.md, An isolated CPU)"
             )
-        )
+            rows.append(CheckResult(name, "warn", f"{s.describe()}: {how}"))
     return rows
 
 

@@ -496,14 +496,16 @@ def apply_and_report(
     """Apply the real-time settings, log each outcome, return them for the summary.
 
     ``logs``: the process's logs; their writer processes are kept off ``cpu_affinity``'s CPUs.
-    In real time, each of those CPUs' sharing (`hil.runtime.isolation`) is one more row,
-    "applied" when the CPU is isolated, and logged as a warning when it is not.
+    In real time, once pinned, each of those CPUs' sharing (`hil.runtime.isolation`: every
+    other thread, this process's and the log writers' included, if they may run there) is
+    one more row, "applied" when the CPU is isolated, and logged as a warning when it is not.
     """
     helpers = [p for log in logs if (p := getattr(log, "writer_pid", None)) is not None]
     reports = apply_realtime(realtime_settings(cfg), helpers)
-    if cfg.loop.mode == "realtime":
-        for cpu in cfg.realtime.cpu_affinity:
-            sharing = cpu_sharing(cpu, exclude_pids=[os.getpid(), *helpers])
+    pinned = any(r.applied and r.setting.startswith("CPU affinity") for r in reports)
+    if cfg.loop.mode == "realtime" and pinned:
+        for cpu in cfg.realtime.cpu_affinity:  # the loop's thread aside: it is this one
+            sharing = cpu_sharing(cpu, exclude_tids=[threading.get_native_id()])
             detail = sharing.describe().partition(": ")[2]
             reports.append(RealtimeReport(f"CPU {cpu} isolation", sharing.isolated, detail))
     for r in reports:

@@ -9,15 +9,15 @@ docs/performance.md, "Session 11").
 admits the CPU (``Cpus_allowed_list`` of ``/proc/<pid>/task/<tid>/status``), except the
 per-CPU kernel threads bound to it (``ksoftirqd/1``, ``migration/1``) and the kernel threads
 the kernel does not let anyone move; the unbound workqueues when their CPU mask includes it;
-and interrupts routed to it (``/proc/irq/<n>/smp_affinity_list`` and
-``effective_affinity_list``). ``tuna --cpus=N --isolate`` (Debian package ``tuna``) and the
-workqueue mask, or the kernel's ``isolcpus=N irqaffinity=<others>`` boot options, give an
-isolated CPU.
+and interrupts that may be routed to it (``/proc/irq/<n>/smp_affinity_list``). ``tuna
+--cpus=N --isolate`` (Debian package ``tuna``) and the workqueue mask, or the kernel's
+``isolcpus=managed_irq,domain,N irqaffinity=<others>`` boot options, give an isolated CPU.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,17 +53,21 @@ class CpuSharing:
     cpu: int
     threads: tuple[str, ...]
     irqs: tuple[str, ...]
+    online: bool = True
 
     @property
     def isolated(self) -> bool:
-        """No other thread may run on the CPU and no interrupt is routed to it."""
-        return not self.threads and not self.irqs
+        """The CPU is online, no other thread may run on it and no interrupt is routed to it
+        (its own per-CPU kernel threads, timer and inter-processor interrupts aside)."""
+        return self.online and not self.threads and not self.irqs
 
     def describe(self) -> str:
-        """One line: ``CPU 1: isolated`` or ``CPU 1: shared with 57 threads (bash[12], ...)
-        and 2 interrupts (36 virtio1-req.0, ...)``."""
+        """One line: ``CPU 1: isolated (...)``, ``CPU 1: shared with 57 threads (bash[12],
+        ...) and 2 interrupts (36 virtio1-req.0, ...)`` or ``CPU 9: not online``."""
+        if not self.online:
+            return f"CPU {self.cpu}: not online"
         if self.isolated:
-            return f"CPU {self.cpu}: isolated (no other thread, no interrupt)"
+            return f"CPU {self.cpu}: isolated (only its own per-CPU kernel threads)"
         parts = []
         for what, names in (("thread", self.threads), ("interrupt", self.irqs)):
             if names:
@@ -99,15 +103,30 @@ def _flags(stat: str) -> int:
         return 0
 
 
-def sharing_threads(cpu: int, proc: Path, exclude_pids: Iterable[int]) -> tuple[str, ...]:
+def _numbered(folder: Path) -> list[Path]:
+    """The numbered entries of a /proc folder, by number; [] when it is gone (a process or
+    an interrupt can go between any two reads)."""
+    try:
+        with os.scandir(folder) as it:
+            names = [e.name for e in it if e.name.isdigit()]
+    except OSError:
+        return []
+    return [folder / n for n in sorted(names, key=int)]
+
+
+def sharing_threads(
+    cpu: int, proc: Path, exclude_pids: Iterable[int] = (), exclude_tids: Iterable[int] = ()
+) -> tuple[str, ...]:
     """Threads (other than those of ``exclude_pids``) whose affinity admits ``cpu``, except the
     kernel threads bound to it alone and those the kernel does not let anyone move."""
-    skip = {str(p) for p in exclude_pids}
+    skip, skip_tids = {str(p) for p in exclude_pids}, {str(t) for t in exclude_tids}
     found: list[str] = []
-    for pid_dir in sorted(proc.glob("[0-9]*"), key=lambda p: int(p.name)):
+    for pid_dir in _numbered(proc):
         if pid_dir.name in skip:
             continue
-        for task in sorted(pid_dir.glob("task/[0-9]*"), key=lambda p: int(p.name)):
+        for task in _numbered(pid_dir / "task"):  # none if the process is gone meanwhile
+            if task.name in skip_tids:
+                continue
             status = _read(task / "status")
             allowed = None if status is None else _allowed(status)
             if allowed is None or cpu not in allowed:
@@ -121,20 +140,21 @@ def sharing_threads(cpu: int, proc: Path, exclude_pids: Iterable[int]) -> tuple[
 
 
 def sharing_irqs(cpu: int, proc: Path) -> tuple[str, ...]:
-    """Interrupts with a handler routed to ``cpu``: both their affinity and, where the kernel
-    shows it, their effective affinity include it (an interrupt moved away keeps its old
-    effective affinity until it next fires)."""
+    """Interrupts with a handler whose affinity (``smp_affinity_list``: where it may be
+    routed, by the kernel or irqbalance) includes ``cpu``. Managed interrupts (a virtio or
+    NVMe queue's) are among them: only ``isolcpus=managed_irq,N`` at boot moves those."""
     found: list[str] = []
-    for irq in sorted(proc.glob("irq/[0-9]*"), key=lambda p: int(p.name)):
-        handlers = sorted(p.name for p in irq.iterdir() if p.is_dir())
-        if not handlers:
+    for irq in _numbered(proc / "irq"):
+        try:
+            with os.scandir(irq) as it:
+                handlers = sorted(e.name for e in it if e.is_dir())
+        except OSError:
+            continue  # freed meanwhile
+        text = _read(irq / "smp_affinity_list")
+        if not handlers or text is None:
             continue  # no handler: never raised
-        try:  # routed there, and not moved away (a move takes effect at the next interrupt)
-            routed = all(
-                cpu in parse_cpu_list(text)
-                for name in ("smp_affinity_list", "effective_affinity_list")
-                if (text := _read(irq / name)) is not None
-            )
+        try:
+            routed = cpu in parse_cpu_list(text)
         except ValueError:
             continue
         if routed:
@@ -155,13 +175,26 @@ def sharing_workqueues(cpu: int, sysfs: Path) -> tuple[str, ...]:
     return (f"unbound workqueues (cpumask {text.strip()})",) if mask >> cpu & 1 else ()
 
 
+def cpu_online(cpu: int, sysfs: Path) -> bool:
+    """``cpu`` is in ``devices/system/cpu/online`` (True when that file cannot be read)."""
+    text = _read(sysfs / "devices/system/cpu/online")
+    try:
+        return text is None or cpu in parse_cpu_list(text)
+    except ValueError:
+        return True
+
+
 def cpu_sharing(
     cpu: int,
     *,
     proc: Path = Path("/proc"),
     sysfs: Path = Path("/sys"),
     exclude_pids: Iterable[int] = (),
+    exclude_tids: Iterable[int] = (),
 ) -> CpuSharing:
-    """What shares ``cpu`` (module docstring), read from ``proc`` and ``sysfs``."""
-    threads = sharing_threads(cpu, proc, exclude_pids) + sharing_workqueues(cpu, sysfs)
-    return CpuSharing(cpu, threads, sharing_irqs(cpu, proc))
+    """What shares ``cpu`` (module docstring), read from ``proc`` and ``sysfs``; leave out
+    the processes ``exclude_pids`` and the threads ``exclude_tids`` (the loop's own)."""
+    if not cpu_online(cpu, sysfs):
+        return CpuSharing(cpu, (), (), online=False)
+    threads = sharing_threads(cpu, proc, exclude_pids, exclude_tids)
+    return CpuSharing(cpu, threads + sharing_workqueues(cpu, sysfs), sharing_irqs(cpu, proc))

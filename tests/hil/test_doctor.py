@@ -362,18 +362,30 @@ def test_check_isolation_passes_an_isolated_cpu_and_warns_otherwise() -> None:
     ]
     assert rows[1].detail == (
         "CPU 1: shared with 1 thread (bash[12]) and 1 interrupt (36 virtio1-req.0): isolate "
-        "it (tuna --cpus=1 --isolate, or boot with isolcpus=1; docs/deploy.md, An isolated CPU)"
+        "it (tuna --cpus=1 --isolate and the workqueue mask, or boot with isolcpus=managed_irq,"
+        "domain,1 irqaffinity=<the other CPUs>; docs/deploy.md, An isolated CPU)"
     )
     (unpinned,) = check_isolation((), [])
     assert unpinned.status == "warn" and unpinned.detail.startswith("no cpu_affinity: the loop")
+    (absent,) = check_isolation((9,), [CpuSharing(9, (), (), online=False)])
+    assert (absent.status, absent.detail) == ("fail", "CPU 9: not online: cpu_affinity names it")
 
 
-def test_check_realtime_reports_the_pinned_cpus_sharing() -> None:
+def test_check_realtime_reports_the_pinned_cpus_sharing(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The doctor reads each pinned CPU, leaving its own process out."""
     cpu = min(os.sched_getaffinity(0))
+    asked: list[tuple[int, list[int]]] = []
+
+    def sharing(c: int, *, exclude_pids: list[int]) -> CpuSharing:
+        asked.append((c, list(exclude_pids)))
+        return CpuSharing(c, ("bash[12]",), ())
+
+    monkeypatch.setattr("hil.doctor.cpu_sharing", sharing)
     cfg = with_changes(NodeConfig(), realtime={"cpu_affinity": (cpu,)})
     rows = {r.name: r for r in check_realtime(cfg)}
-    assert rows[f"realtime: CPU {cpu}"].status in ("pass", "warn")  # what this machine has
-    assert rows[f"realtime: CPU {cpu}"].detail.startswith(f"CPU {cpu}: ")
+    assert asked == [(cpu, [os.getpid()])]
+    assert rows[f"realtime: CPU {cpu}"].status == "warn"
+    assert rows[f"realtime: CPU {cpu}"].detail.startswith(f"CPU {cpu}: shared with 1 thread")
     assert not any(r.name.startswith("realtime: CPU") for r in check_realtime(NodeConfig()))
 
 

@@ -510,8 +510,8 @@ def test_a_pinned_real_time_node_moves_its_log_writers_and_reports_its_cpu(
         pytest.skip("needs two CPUs to keep a log writer off the loop's")
     seen: list[tuple[int, list[int]]] = []
 
-    def sharing(cpu: int, *, exclude_pids: list[int]) -> CpuSharing:
-        seen.append((cpu, list(exclude_pids)))
+    def sharing(cpu: int, *, exclude_tids: list[int]) -> CpuSharing:
+        seen.append((cpu, list(exclude_tids)))
         return CpuSharing(cpu, () if isolated else ("bash[12]",), ())
 
     monkeypatch.setattr("hil.session.cpu_sharing", sharing)
@@ -540,9 +540,24 @@ def test_a_pinned_real_time_node_moves_its_log_writers_and_reports_its_cpu(
         f"CPU {cpus[1]} isolation",
     ]
     assert rows[2]["applied"] is isolated
-    assert seen == [(cpus[1], [os.getpid(), child.pid])]  # the node and its writer left out
-    detail = "isolated (no other thread, no interrupt)" if isolated else "shared with 1 thread"
+    assert seen == [(cpus[1], [threading.get_native_id()])]  # the loop's own thread only
+    detail = (
+        "isolated (only its own per-CPU kernel threads)" if isolated else "shared with 1 thread"
+    )
     assert any(
         e[1:3] == (level, "realtime") and e[3].startswith(f"CPU {cpus[1]} isolation: {detail}")
         for e in rec.events
     )
+
+
+def test_no_isolation_row_when_the_affinity_was_not_applied() -> None:
+    """A CPU the process could not be pinned to says nothing of the loop's CPU."""
+    from hil.session import apply_and_report
+
+    cfg = with_changes(
+        NodeConfig(),
+        loop={"mode": "realtime"},
+        realtime={"cpu_affinity": (1023,), "freeze_gc": False},
+    )
+    rows = apply_and_report(cfg, MemoryRecorder())
+    assert [(r["setting"], r["applied"]) for r in rows] == [("CPU affinity 1023", False)]

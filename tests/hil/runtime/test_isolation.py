@@ -60,12 +60,14 @@ def tree(tmp_path: Path) -> tuple[Path, Path]:
     _thread(proc, 300, 300, "self", "0-1")  # the caller, excluded
     _irq(proc, 24, "ACPI:Ged", eff="1")
     _irq(proc, 25, None, eff="1")  # no handler: never raised
-    _irq(proc, 26, "ttyS0", eff="0", smp="0-1")  # the effective affinity counts
-    _irq(proc, 27, "virtio1-req.0", eff=None, smp="1")  # no effective file: smp_affinity_list
+    _irq(proc, 26, "ttyS0", eff="0", smp="0-1")  # may be routed there (irqbalance, a move)
+    _irq(proc, 27, "virtio1-req.0", eff=None, smp="1")
     _irq(proc, 28, "virtio0-inflate", eff="1", smp="0")  # moved away, not fired since
     wq = sysfs / "devices/virtual/workqueue"
     wq.mkdir(parents=True)
     (wq / "cpumask").write_text("3\n")
+    (sysfs / "devices/system/cpu").mkdir(parents=True)
+    (sysfs / "devices/system/cpu/online").write_text("0-3\n")
     return proc, sysfs
 
 
@@ -80,12 +82,38 @@ def test_cpu_sharing_lists_movable_threads_routed_irqs_and_workqueues(
         "rt[200]",
         "unbound workqueues (cpumask 3)",
     )
-    assert s.irqs == ("24 ACPI:Ged", "27 virtio1-req.0")
+    assert s.irqs == ("24 ACPI:Ged", "26 ttyS0", "27 virtio1-req.0")
     assert not s.isolated
     assert s.describe() == (
-        "CPU 1: shared with 4 threads (kdamond.0[9], bash[100], rt[200], ...) and 2 interrupts "
-        "(24 ACPI:Ged, 27 virtio1-req.0)"
+        "CPU 1: shared with 4 threads (kdamond.0[9], bash[100], rt[200], ...) and 3 interrupts "
+        "(24 ACPI:Ged, 26 ttyS0, 27 virtio1-req.0)"
     )
+
+
+def test_one_thread_of_a_process_can_be_left_out(tree: tuple[Path, Path]) -> None:
+    """The loop's own thread is left out, not the rest of its process: `sched_setaffinity`
+    pins the calling thread only, and a thread started before keeps every CPU."""
+    proc, sysfs = tree
+    _thread(proc, 300, 301, "self timer", "0-1")
+    s = cpu_sharing(1, proc=proc, sysfs=sysfs, exclude_tids=[300])
+    assert "self timer[301]" in s.threads and "self[300]" not in s.threads
+
+
+def test_a_cpu_that_is_not_online_is_not_isolated(tree: tuple[Path, Path]) -> None:
+    proc, sysfs = tree
+    s = cpu_sharing(63, proc=proc, sysfs=sysfs)
+    assert (s.online, s.isolated, s.describe()) == (False, False, "CPU 63: not online")
+
+
+def test_a_process_gone_between_two_reads_is_skipped(tree: tuple[Path, Path]) -> None:
+    """/proc/<pid> listed, its task folder gone (the process exited): skipped, no error."""
+    import shutil
+
+    proc, sysfs = tree
+    shutil.rmtree(proc / "100" / "task")
+    (proc / "irq" / "99").write_text("")  # not a folder: as an interrupt freed meanwhile
+    s = cpu_sharing(1, proc=proc, sysfs=sysfs)
+    assert not any(t.startswith("bash[") for t in s.threads)
 
 
 def test_a_cpu_with_nothing_else_is_isolated(tree: tuple[Path, Path]) -> None:
@@ -94,7 +122,7 @@ def test_a_cpu_with_nothing_else_is_isolated(tree: tuple[Path, Path]) -> None:
     s = cpu_sharing(3, proc=proc, sysfs=sysfs)
     assert s == CpuSharing(3, (), ())
     assert s.isolated
-    assert s.describe() == "CPU 3: isolated (no other thread, no interrupt)"
+    assert s.describe() == "CPU 3: isolated (only its own per-CPU kernel threads)"
 
 
 def test_the_workqueue_mask_without_the_cpu_is_not_listed(tree: tuple[Path, Path]) -> None:
@@ -105,8 +133,11 @@ def test_the_workqueue_mask_without_the_cpu_is_not_listed(tree: tuple[Path, Path
 
 
 def test_this_machine_is_read_and_the_caller_left_out() -> None:
+    import threading
+
     cpu = min(os.sched_getaffinity(0))
-    s = cpu_sharing(cpu, exclude_pids=[os.getpid()])
-    assert not any(t.endswith(f"[{os.getpid()}]") for t in s.threads)
+    tid = threading.get_native_id()
+    s = cpu_sharing(cpu, exclude_tids=[tid])
+    assert not any(t.endswith(f"[{tid}]") for t in s.threads)
     mine = cpu_sharing(cpu)  # not excluded: this very thread is allowed on the CPU
-    assert f"[{os.getpid()}]" in " ".join(mine.threads)
+    assert f"[{tid}]" in " ".join(mine.threads)
