@@ -258,6 +258,8 @@ def _never_started(ctl: dict[str, Any]) -> str:
     why = str(ctl.get("waiting_for") or "")
     if why.startswith("the operator's start"):
         return f"every device was ready; it waited for {why}"
+    if "limits.start_tolerance" in why:  # the start gate (controller/node.py _start_offset)
+        return f"a leg was never at the scenario's start ({why})"
     return "the sensors or valves never got ready" + (f" (last: {why})" if why else "")
 
 

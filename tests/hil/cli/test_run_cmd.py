@@ -233,6 +233,17 @@ def test_a_run_whose_sensor_never_comes_ends_and_says_so(
     assert ctl["loop"]["steps"] < 10.2 * 500  # duration + start-up allowance (10 s)
 
 
+def test_a_run_whose_leg_is_never_at_the_start_says_which(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A leg 5 cm from where the scenario starts it: never RUNNING, and the line says why."""
+    args = ["run", "--duration", "0.1", "--no-log", "--out", str(tmp_path)]
+    assert main([*args, "--fault", "offset:POS_2.Position=0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "never RUNNING: a leg was never at the scenario's start (POS_2: leg 2 at 0.0" in out
+    assert "(limits.start_tolerance 10 mm))" in out
+
+
 def test_timeout_stops_an_in_process_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
