@@ -38,6 +38,7 @@ from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
 from hil.errors import HilError
+from hil.kinematics import Geometry, internal_direction
 from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
 from hil.nodeconfig import NodeConfig, check_overrun_limits, check_timeouts
 from hil.runtime.overruns import OverrunWindow
@@ -294,6 +295,13 @@ class ControllerNode:
             else [float(f(0.0)) for f in self._ref_at]
         )
         self._start_held = False  # "start held" said in this stay in WAIT_SENSORS
+        #: The platform's internal direction at level (`hil.kinematics.internal_direction`)
+        #: and the cylinders' areas: ``n . (A6 p1 - A7 p2)``, the legs' force-fighting
+        #: (`_internal_force_over`, ``limits.internal_force_max``).
+        self._n_level = [
+            float(v) for v in internal_direction(Geometry.from_params(rig.geometry), [0, 0, 0])
+        ]
+        self._areas = (rig.cylinder.A6, rig.cylinder.A7)
         self.frames_sent = 0
         self.frames_received = 0
         self.rejected: dict[str, int] = {}
@@ -637,6 +645,15 @@ class ControllerNode:
                     fault, detail = verdict.fault, verdict.detail
                 elif far := self._start_offset():  # the restart would begin at tau = 0
                     fault, detail = Fault.TRACKING_ERROR, far
+                elif over := self._internal_force_over():
+                    fault, detail = Fault.FORCE_LIMIT, over
+        if (
+            fault is Fault.NONE
+            and sensors_valid
+            and self.mode in _OUTPUTS_ON
+            and (over := self._internal_force_over())
+        ):
+            fault, detail = Fault.FORCE_LIMIT, over
         # READY -> RUNNING begins the scenario at tau = 0: a leg that moved away from its
         # start since WAIT_SENSORS would see the step the start gate keeps out
         if (
@@ -749,6 +766,26 @@ class ControllerNode:
                     t_ns, "INFO", "start", f"every device valid: waiting for {_START_WAIT}"
                 )
         return False
+
+    def _internal_force_over(self) -> str:
+        """What is wrong when the legs push against each other harder than
+        ``limits.internal_force_max`` (``n . F`` along the platform's internal direction at
+        level, ``F_i = A6 p1_i - A7 p2_i``), or "". On the 4-SPS/S platform that force moves
+        nothing and loads the structure and the passive leg: a leg-space scenario (equal
+        strokes) builds it up to the cylinders' stall force (267 kN in the emulator)."""
+        limit = self.cfg.limits.internal_force_max
+        if not limit:
+            return ""
+        a6, a7 = self._areas
+        f = 0.0
+        for n_i, p1, p2 in zip(self._n_level, self._p1, self._p2, strict=True):
+            f += n_i * (a6 * p1 - a7 * p2)
+        if abs(f) <= limit:
+            return ""
+        return (
+            f"internal force {f / 1e3:.1f} kN (the legs pushing against each other, n . F at "
+            f"level) over limits.internal_force_max {limit / 1e3:g} kN"
+        )
 
     def _start_offset(self) -> str:
         """The first leg farther than ``limits.start_tolerance`` from where the scenario starts

@@ -42,6 +42,9 @@ CYCLE_OVERRUN           9     more than ``overrun_budget`` missed deadlines with
 INTERNAL                10    a non-finite measurement, command or previous         node,
                               command; the control law raising a `HilError` (a      `check`
                               task reference with no answer, a singular pose)
+FORCE_LIMIT             12    the legs' internal force ``n . F`` (``A6 p1 - A7 p2``  node
+                              along the platform's internal direction at level)
+                              over ``internal_force_max``, READY or RUNNING
 ======================  ====  ====================================================  =========
 
 .. [1] from the validity the parsers output (`hil.can.parser.Parser`).

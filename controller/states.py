@@ -58,6 +58,7 @@ class Fault(IntEnum):
     CYCLE_OVERRUN = 9
     INTERNAL = 10
     BUS_ERROR = 11
+    FORCE_LIMIT = 12
 
 
 @dataclass(frozen=True, slots=True)

@@ -254,6 +254,21 @@ class Limits:
         plausible=("0.01 um", "10 mm"),
     )
 
+    # the legs of the 4-SPS/S platform pushing against each other (n . F, hil.kinematics):
+    # tens of N in the tilt scenario, 267 kN for a leg-space one on the platform (equal strokes
+    # the platform cannot take); a bench of independent cylinders sees its loads here (~12 kN
+    # in the paper scenario); one leg's reading within pressure_max alone gives at most
+    # n_i A6 pressure_max = 73 kN, so 100 kN takes two legs (a failed transducer stays a
+    # PRESSURE_LIMIT): 0 turns the check off
+    internal_force_max: float = quantity(
+        "N",
+        "-",
+        "largest |n . F| of the leg forces A6 p1 - A7 p2 along the platform's internal "
+        "direction at level (FORCE_LIMIT above; 0: not checked)",
+        check=NONNEGATIVE,
+        default=100e3,
+        plausible=("0 N", "100 MN"),
+    )
     # a leg farther than this from where the scenario starts it would see a step of the
     # whole difference at RUNNING's first tick: the start (and a reset's restart) waits
     start_tolerance: float = quantity(

@@ -73,6 +73,7 @@ NODE_VALUE_TABLES: Final[Mapping[str, Mapping[int, str]]] = MappingProxyType(
                 9: "CYCLE_OVERRUN",
                 10: "INTERNAL",
                 11: "BUS_ERROR",
+                12: "FORCE_LIMIT",
             }
         ),
         "VALVE_STATUS_{leg}.State": MappingProxyType(

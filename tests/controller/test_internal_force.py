@@ -1,0 +1,73 @@
+"""``limits.internal_force_max``: the legs of the platform pushing against each other.
+
+On the 4-SPS/S platform, equal strokes on the four legs (a leg-space scenario such as
+``paper``) are pure internal force: the platform does not move and the legs push against
+each other up to the cylinders' stall force (267 kN in the coupled emulator), loading the
+structure and the passive leg, and nothing saw it: the run ended SAFE. Now FORCE_LIMIT.
+"""
+
+from __future__ import annotations
+
+from controller.node import ControllerNode
+from controller.states import Fault, Mode
+from hil.can.membus import MemoryNetwork
+from hil.nodeconfig import NodeConfig, with_changes
+from hil.runtime.loop import close_all
+from hil.scenario import load_scenario
+from hil.session import design, memory_buses
+from plant_emulator.node import EmulatorNode
+from tests.controller.test_node import CFG, RIG, _step
+
+
+def _pair(cfg: NodeConfig, name: str, steps: int) -> ControllerNode:
+    net = MemoryNetwork()
+    scenario = load_scenario(name, RIG.n_legs, 10.0)
+    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
+    ctl = ControllerNode(RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG))
+    try:
+        for k in range(steps):
+            _step(k, emu, ctl)
+            if ctl.mode is Mode.FAULT:
+                break
+    finally:
+        close_all([*emu.buses.values(), *ctl.buses.values()])
+    return ctl
+
+
+def test_a_leg_space_scenario_on_the_platform_is_a_force_limit() -> None:
+    ctl = _pair(with_changes(CFG, plant="coupled"), "paper", 1500)  # 3 s
+    assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.FORCE_LIMIT), ctl.transitions
+    t_fault = ctl.transitions[-1][0]
+    assert 1.0 < t_fault < 2.5, ctl.transitions  # 1.85 s: the force builds up over the run
+    assert ctl.fault_detail.startswith("internal force 10")
+    assert ctl.fault_detail.endswith(
+        "kN (the legs pushing against each other, n . F at level) over "
+        "limits.internal_force_max 100 kN"
+    )
+
+
+def test_the_check_is_off_at_zero() -> None:
+    cfg = with_changes(CFG, plant="coupled", limits={"internal_force_max": 0.0})
+    ctl = _pair(cfg, "paper", 1500)
+    assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
+
+
+def test_the_force_is_n_dot_f_of_the_cylinders_at_level() -> None:
+    """n = (1, 1, 1, 1) / 2 at level: four equal leg forces A6 p1 - A7 p2 give twice one."""
+    net = MemoryNetwork()
+    scenario = load_scenario("paper", RIG.n_legs, 1.0)
+    buses = memory_buses(net, "controller")
+    try:
+        ctl = ControllerNode(RIG, CFG, scenario, buses, design(CFG, RIG))
+    finally:
+        close_all(buses.values())
+    a6, a7 = RIG.cylinder.A6, RIG.cylinder.A7
+    p2 = 1e6
+    p1_at_limit = (100e3 / 2 + a7 * p2) / a6  # n . F = 2 (A6 p1 - A7 p2) = 100 kN
+    ctl._p2 = [p2] * 4
+    ctl._p1 = [p1_at_limit * (1 - 1e-9)] * 4
+    assert ctl._internal_force_over() == ""
+    ctl._p1 = [p1_at_limit * (1 + 1e-9)] * 4
+    assert ctl._internal_force_over().startswith("internal force 100.0 kN")
+    ctl._p1 = [p1_at_limit * 1.01, 0.0, p1_at_limit, p1_at_limit]  # one leg pulling less
+    assert ctl._internal_force_over() == ""
