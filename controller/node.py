@@ -26,7 +26,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from math import isfinite
-from typing import Any
+from typing import Any, Final
 
 import can
 import numpy as np
@@ -37,7 +37,7 @@ from hil.can.database import consumed_ids, load_bus
 from hil.can.packer import Packer
 from hil.can.parser import FrameResult, Parser
 from hil.config import RigParams
-from hil.errors import HilError
+from hil.errors import ConfigError, HilError
 from hil.kinematics import Geometry, internal_direction
 from hil.logs.schemas import CONTROLLER_LOOP_TOPIC
 from hil.nodeconfig import NodeConfig, check_overrun_limits, check_timeouts
@@ -60,6 +60,12 @@ _ESTOP_OVERRIDES = frozenset((Fault.NONE, Fault.VALVE_FAULT, Fault.VALVE_TIMEOUT
 _ESTOP_LOST_COUNTS = frozenset((Mode.READY, Mode.RUNNING, Mode.FAULT))
 _OUTPUTS_ON = frozenset((Mode.READY, Mode.RUNNING))  # `outputs_enabled`
 _START_WAIT = "the operator's start (a CTRL_RESET press)"
+#: A start or a reset waits for the legs' internal force under this share of
+#: ``limits.internal_force_max``, so that READY does not fault again at once.
+RESTART_FORCE_SCALE: Final = 0.8
+#: In READY a leg farther than this many ``limits.start_tolerance`` from its start is a
+#: fault (a leg held near the edge of the tolerance is not).
+READY_MOVE_SCALE: Final = 2.0
 _OK = FrameResult.OK  # an enum member's attribute lookup costs more than a global's
 #: What a python-can bus raises when it cannot send or receive.
 BUS_ERRORS = (can.CanError, OSError)
@@ -298,10 +304,21 @@ class ControllerNode:
         #: The platform's internal direction at level (`hil.kinematics.internal_direction`)
         #: and the cylinders' areas: ``n . (A6 p1 - A7 p2)``, the legs' force-fighting
         #: (`_internal_force_over`, ``limits.internal_force_max``).
-        self._n_level = [
-            float(v) for v in internal_direction(Geometry.from_params(rig.geometry), [0, 0, 0])
-        ]
+        self._n_level = (  # the platform has four legs; another rig has no such direction
+            [float(v) for v in internal_direction(Geometry.from_params(rig.geometry), [0, 0, 0])]
+            if self.n == 4
+            else None
+        )
         self._areas = (rig.cylinder.A6, rig.cylinder.A7)
+        #: The largest |n . F| seen in READY and RUNNING, N (the summary's).
+        self.internal_force_max_n = 0.0
+        preload = 0.0 if scenario.task is None else scenario.task.preload_n
+        limit = cfg.limits.internal_force_max
+        if limit and abs(preload) >= limit:
+            raise ConfigError(
+                f"limits.internal_force_max: {limit / 1e3:g} kN is below the scenario's preload "
+                f"({preload / 1e3:g} kN): the run would end in FORCE_LIMIT"
+            )
         self.frames_sent = 0
         self.frames_received = 0
         self.rejected: dict[str, int] = {}
@@ -645,7 +662,7 @@ class ControllerNode:
                     fault, detail = verdict.fault, verdict.detail
                 elif far := self._start_offset():  # the restart would begin at tau = 0
                     fault, detail = Fault.TRACKING_ERROR, far
-                elif over := self._internal_force_over():
+                elif over := self._internal_force_over(RESTART_FORCE_SCALE):
                     fault, detail = Fault.FORCE_LIMIT, over
         if (
             fault is Fault.NONE
@@ -660,7 +677,7 @@ class ControllerNode:
             fault is Fault.NONE
             and sensors_valid
             and self.mode is Mode.READY
-            and (far := self._start_offset())
+            and (far := self._start_offset(READY_MOVE_SCALE))
         ):
             fault, detail = Fault.TRACKING_ERROR, far
         # the E-stop panel's frame on either bus: pressed, or lost once the rig is enabled
@@ -702,7 +719,9 @@ class ControllerNode:
                     for v in map(values, self.status)
                 )
             )
-            far = self._start_offset() if sensors_valid else ""
+            far = ""
+            if sensors_valid:  # where the legs stand, and how hard they push each other
+                far = self._start_offset() or self._internal_force_over(RESTART_FORCE_SCALE)
             if far and ready and not detail and not self._start_held:
                 self._start_held = True  # said once per stay in WAIT_SENSORS
                 self.rec.event(t_ns, "WARNING", "start", f"start held: {far}")
@@ -767,38 +786,56 @@ class ControllerNode:
                 )
         return False
 
-    def _internal_force_over(self) -> str:
+    def _internal_force_over(self, scale: float = 1.0) -> str:
         """What is wrong when the legs push against each other harder than
         ``limits.internal_force_max`` (``n . F`` along the platform's internal direction at
         level, ``F_i = A6 p1_i - A7 p2_i``), or "". On the 4-SPS/S platform that force moves
         nothing and loads the structure and the passive leg: a leg-space scenario (equal
-        strokes) builds it up to the cylinders' stall force (267 kN in the emulator)."""
-        limit = self.cfg.limits.internal_force_max
-        if not limit:
+        strokes) builds it up to the cylinders' stall force (267 kN in the emulator).
+
+        ``scale`` < 1: the bound a start or a reset must be under (0.8: so that READY does
+        not fault again at once). Not checked while a pressure is outside ``[pressure_min,
+        pressure_max]`` (one failed transducer is PRESSURE_LIMIT, `safety.check`), nor on a
+        rig that is not the four-legged platform."""
+        lim = self.cfg.limits
+        n_level = self._n_level
+        if not lim.internal_force_max or n_level is None:
             return ""
         a6, a7 = self._areas
+        lo, hi = lim.pressure_min, lim.pressure_max
         f = 0.0
-        for n_i, p1, p2 in zip(self._n_level, self._p1, self._p2, strict=True):
+        for n_i, p1, p2 in zip(n_level, self._p1, self._p2, strict=True):
+            if not (lo <= p1 <= hi and lo <= p2 <= hi):
+                return ""
             f += n_i * (a6 * p1 - a7 * p2)
+        if self.mode in _OUTPUTS_ON and abs(f) > self.internal_force_max_n:
+            self.internal_force_max_n = abs(f)
+        limit = lim.internal_force_max * scale
         if abs(f) <= limit:
             return ""
+        what = "limits.internal_force_max"
+        if scale != 1.0:
+            what = f"{scale:g} x {what}"
         return (
             f"internal force {f / 1e3:.1f} kN (the legs pushing against each other, n . F at "
-            f"level) over limits.internal_force_max {limit / 1e3:g} kN"
+            f"level) over {what} {limit / 1e3:g} kN"
         )
 
-    def _start_offset(self) -> str:
+    def _start_offset(self, scale: float = 1.0) -> str:
         """The first leg farther than ``limits.start_tolerance`` from where the scenario starts
         it, or "". RUNNING's first tick would see that whole difference as a step of the
         reference (and after a reset, tau starts at 0 again wherever the fault left the
         legs): the start waits (WAIT_SENSORS), a reset is refused, and a leg that moves away
         during READY is a fault (TRACKING_ERROR)."""
-        tol = self.cfg.limits.start_tolerance
+        tol = self.cfg.limits.start_tolerance * scale
+        what = "limits.start_tolerance"
+        if scale != 1.0:
+            what = f"{scale:g} x {what}"
         for i, (y, y0) in enumerate(zip(self._y, self._y_start, strict=True)):
             if not abs(y - y0) <= tol:  # a NaN is far too
                 return (
                     f"{self.pos[i]}: leg {i + 1} at {y:.4f} m, the scenario starts it at "
-                    f"{y0:.4f} m (limits.start_tolerance {tol * 1e3:g} mm)"
+                    f"{y0:.4f} m ({what} {tol * 1e3:g} mm)"
                 )
         return ""
 
@@ -890,6 +927,7 @@ class ControllerNode:
     def _on_transition(self, t_ns: int, mode: Mode, fault: Fault) -> None:
         if mode is Mode.READY:
             self._t_ready_ns = t_ns
+            self.waiting_for = ""
         if self.mode is Mode.WAIT_SENSORS:  # a start is for one run
             self._start_granted = self._start_noted = self._start_held = False
         if outputs_enabled(self.mode) and not outputs_enabled(mode):
@@ -1042,6 +1080,7 @@ class ControllerNode:
             "valve_runaway": self.runaway_detail,
             "started": self.runs > 0,  # RUNNING was reached at least once
             "waiting_for": self.waiting_for,
+            "internal_force_max_n": self.internal_force_max_n,
             "law_calls": self.law_calls,
             "frames_sent": self.frames_sent,
             "frames_received": self.frames_received,

@@ -27,7 +27,7 @@ VALVE_FAULT             4     a valve reports a state other than ENABLED while  
                               READY, or still is that long after the disable
                               commands began (any state)
 ESTOP                   5     ``ESTOP.StopRequest = 1`` on either bus               node
-TRACKING_ERROR          6     only at the start: a leg farther than                 node
+TRACKING_ERROR          6     only at the start: a leg farther than twice           node
                               ``start_tolerance`` from y_ref(0) in READY (while
                               RUNNING not checked: the paper's start transient
                               alone reaches 1.9 m of error)

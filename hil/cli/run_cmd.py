@@ -256,6 +256,8 @@ def _simulated(s: dict[str, Any], ctl: dict[str, Any]) -> str:
 def _never_started(ctl: dict[str, Any]) -> str:
     """Why a run never reached RUNNING, from the controller's ``waiting_for``."""
     why = str(ctl.get("waiting_for") or "")
+    if ctl.get("fault") not in (None, "NONE"):  # it got ready, and faulted before RUNNING
+        return "a fault came first"
     if why.startswith("the operator's start"):
         return f"every device was ready; it waited for {why}"
     if "limits.start_tolerance" in why:  # the start gate (controller/node.py _start_offset)

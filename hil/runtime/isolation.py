@@ -9,7 +9,8 @@ docs/performance.md, "Session 11").
 admits the CPU (``Cpus_allowed_list`` of ``/proc/<pid>/task/<tid>/status``), except the
 per-CPU kernel threads bound to it (``ksoftirqd/1``, ``migration/1``) and the kernel threads
 the kernel does not let anyone move; the unbound workqueues when their CPU mask includes it;
-and interrupts that may be routed to it (``/proc/irq/<n>/smp_affinity_list``). ``tuna
+and interrupts routed to it (``smp_affinity_list`` and ``effective_affinity_list`` of
+``/proc/irq/<n>``). ``tuna
 --cpus=N --isolate`` (Debian package ``tuna``) and the workqueue mask, or the kernel's
 ``isolcpus=managed_irq,domain,N irqaffinity=<others>`` boot options, give an isolated CPU.
 """
@@ -140,9 +141,12 @@ def sharing_threads(
 
 
 def sharing_irqs(cpu: int, proc: Path) -> tuple[str, ...]:
-    """Interrupts with a handler whose affinity (``smp_affinity_list``: where it may be
-    routed, by the kernel or irqbalance) includes ``cpu``. Managed interrupts (a virtio or
-    NVMe queue's) are among them: only ``isolcpus=managed_irq,N`` at boot moves those."""
+    """Interrupts with a handler routed to ``cpu``: their affinity (``smp_affinity_list``)
+    and, where the kernel shows it, their effective affinity include it. So an interrupt moved
+    away (its effective affinity changes when it next fires) and a managed one that
+    ``isolcpus=managed_irq,N`` keeps off the CPU (its mask unchanged) are not counted; one
+    that irqbalance could move there later is not either (ban the CPU there:
+    ``IRQBALANCE_BANNED_CPULIST``)."""
     found: list[str] = []
     for irq in _numbered(proc / "irq"):
         try:
@@ -150,11 +154,13 @@ def sharing_irqs(cpu: int, proc: Path) -> tuple[str, ...]:
                 handlers = sorted(e.name for e in it if e.is_dir())
         except OSError:
             continue  # freed meanwhile
-        text = _read(irq / "smp_affinity_list")
-        if not handlers or text is None:
+        if not handlers:
             continue  # no handler: never raised
-        try:
-            routed = cpu in parse_cpu_list(text)
+        lists = [_read(irq / f) for f in ("smp_affinity_list", "effective_affinity_list")]
+        try:  # routed there: allowed there, and (where the kernel says) effectively there
+            routed = lists[0] is not None and all(
+                cpu in parse_cpu_list(text) for text in lists if text is not None
+            )
         except ValueError:
             continue
         if routed:

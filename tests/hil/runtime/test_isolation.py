@@ -60,8 +60,8 @@ def tree(tmp_path: Path) -> tuple[Path, Path]:
     _thread(proc, 300, 300, "self", "0-1")  # the caller, excluded
     _irq(proc, 24, "ACPI:Ged", eff="1")
     _irq(proc, 25, None, eff="1")  # no handler: never raised
-    _irq(proc, 26, "ttyS0", eff="0", smp="0-1")  # may be routed there (irqbalance, a move)
-    _irq(proc, 27, "virtio1-req.0", eff=None, smp="1")
+    _irq(proc, 26, "ttyS0", eff="0", smp="0-1")  # effectively elsewhere (isolcpus=managed_irq)
+    _irq(proc, 27, "virtio1-req.0", eff=None, smp="1")  # no effective file: the mask says
     _irq(proc, 28, "virtio0-inflate", eff="1", smp="0")  # moved away, not fired since
     wq = sysfs / "devices/virtual/workqueue"
     wq.mkdir(parents=True)
@@ -82,11 +82,11 @@ def test_cpu_sharing_lists_movable_threads_routed_irqs_and_workqueues(
         "rt[200]",
         "unbound workqueues (cpumask 3)",
     )
-    assert s.irqs == ("24 ACPI:Ged", "26 ttyS0", "27 virtio1-req.0")
+    assert s.irqs == ("24 ACPI:Ged", "27 virtio1-req.0")
     assert not s.isolated
     assert s.describe() == (
-        "CPU 1: shared with 4 threads (kdamond.0[9], bash[100], rt[200], ...) and 3 interrupts "
-        "(24 ACPI:Ged, 26 ttyS0, 27 virtio1-req.0)"
+        "CPU 1: shared with 4 threads (kdamond.0[9], bash[100], rt[200], ...) and 2 interrupts "
+        "(24 ACPI:Ged, 27 virtio1-req.0)"
     )
 
 
