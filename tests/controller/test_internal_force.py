@@ -15,6 +15,7 @@ import pytest
 from controller.node import ControllerNode
 from controller.states import Fault, Mode
 from hil.can.membus import MemoryNetwork
+from hil.config import RigParams
 from hil.errors import ConfigError
 from hil.nodeconfig import NodeConfig, with_changes
 from hil.runtime.loop import close_all
@@ -25,11 +26,19 @@ from plant_emulator.node import EmulatorNode
 from tests.controller.test_node import CFG, RIG, _step
 
 
-def _pair(cfg: NodeConfig, name: str, steps: int) -> ControllerNode:
+def _pair(
+    cfg: NodeConfig,
+    name: str,
+    steps: int,
+    faults: list[str] | None = None,
+    rig: RigParams = RIG,
+) -> ControllerNode:
+    """The pair in lockstep for ``steps`` cycles or to the first FAULT."""
     net = MemoryNetwork()
-    scenario = load_scenario(name, RIG.n_legs, 10.0)
-    emu = EmulatorNode(RIG, cfg, scenario, memory_buses(net, "emulator"))
-    ctl = ControllerNode(RIG, cfg, scenario, memory_buses(net, "controller"), design(cfg, RIG))
+    scenario = load_scenario(name, rig.n_legs, 10.0)
+    plan = FaultPlan.parse(faults or [])
+    emu = EmulatorNode(rig, cfg, scenario, memory_buses(net, "emulator"), None, plan)
+    ctl = ControllerNode(rig, cfg, scenario, memory_buses(net, "controller"), design(cfg, rig))
     try:
         for k in range(steps):
             _step(k, emu, ctl)
@@ -84,16 +93,7 @@ def test_the_force_is_n_dot_f_of_the_cylinders_at_level() -> None:
 def test_one_failed_transducer_stays_a_pressure_limit() -> None:
     """A reading of 40 MPa on one chamber alone gives 132 kN of n . F: the check waits for
     the pressures to be within their limits, so the supervisor names the reading."""
-    faults = FaultPlan.parse(["offset:PRES_1.P1=40000000@0.5"])
-    net = MemoryNetwork()
-    scenario = load_scenario("paper", RIG.n_legs, 10.0)
-    emu = EmulatorNode(RIG, CFG, scenario, memory_buses(net, "emulator"), None, faults)
-    ctl = ControllerNode(RIG, CFG, scenario, memory_buses(net, "controller"), design(CFG, RIG))
-    try:
-        for k in range(300):
-            _step(k, emu, ctl)
-    finally:
-        close_all([*emu.buses.values(), *ctl.buses.values()])
+    ctl = _pair(CFG, "paper", 300, ["offset:PRES_1.P1=40000000@0.5"])
     assert (ctl.mode, ctl.fault) == (Mode.FAULT, Fault.PRESSURE_LIMIT), ctl.fault_detail
 
 
@@ -117,16 +117,7 @@ def test_a_start_and_a_reset_wait_under_a_share_of_the_limit() -> None:
 
 def test_a_rig_of_other_than_four_legs_has_no_such_check() -> None:
     """Two legs: no internal direction (a traceback in READY's first cycle before)."""
-    rig = replace(RIG, n_legs=2)
-    net = MemoryNetwork()
-    scenario = load_scenario("paper", 2, 10.0)
-    emu = EmulatorNode(rig, CFG, scenario, memory_buses(net, "emulator"))
-    ctl = ControllerNode(rig, CFG, scenario, memory_buses(net, "controller"), design(CFG, rig))
-    try:
-        for k in range(100):
-            _step(k, emu, ctl)
-    finally:
-        close_all([*emu.buses.values(), *ctl.buses.values()])
+    ctl = _pair(CFG, "paper", 100, rig=replace(RIG, n_legs=2))
     assert (ctl.mode, ctl.fault) == (Mode.RUNNING, Fault.NONE)
 
 
